@@ -1,0 +1,31 @@
+# One entry point for users and CI: `make test` and `make reproduce` create .venv when it is
+# missing and install the project into it. Nothing is assumed to be installed beforehand.
+PYTHON ?= python3.11
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+OUT    ?= runs
+
+.PHONY: install test reproduce clean
+
+install: $(STAMP)
+
+# torch is installed first, pinned, so that pip takes the CPU build and never the CUDA one that a
+# bare `torch` requirement would pull; pyproject.toml keeps a compatible range.
+$(STAMP): pyproject.toml Makefile
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet torch==2.13.0
+	$(BIN)/python -m pip install --quiet -e '.[test,tensorboard]'
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+# Until `clipdecay run` exists, the quick suite's runs are `clipdecay train` calls, two at a time.
+reproduce: $(STAMP)
+	$(BIN)/clipdecay list quick --as-train-args | xargs -P 2 -L 1 $(BIN)/clipdecay train --quiet --out $(OUT)
+	@echo "quick suite runs: $(OUT)/quick/"
+
+clean:
+	rm -rf $(VENV) build src/*.egg-info
