@@ -1,0 +1,250 @@
+"""The reference engine: Stable-Baselines3 PPO configured as the paper's rl-baselines3-zoo ran it.
+
+``train(spec, run_dir)`` writes the run directory of docs/design.md. What SB3 does not log by itself
+is added through callbacks, so the algorithm is SB3's own, untouched:
+
+* ``UpdateLog`` writes one ``updates.csv`` row per PPO update from the values SB3's ``train()``
+  records (``train/clip_range``, ``train/clip_fraction``, ...), read before the logger is dumped.
+  It also writes the last update, which SB3's own logger never dumps (``learn`` dumps before
+  ``train``, so the final update's values are left in the logger when training ends).
+* ``EvaluationLog`` is rl-zoo3's ``EvalCallback`` (deterministic episodes on a separate env that
+  shares the normalization statistics; ``evaluations.npz`` as the zoo writes it) that also writes
+  ``evaluations.csv``. Evaluation uses its own env and deterministic actions, so it draws nothing
+  from the training's random streams and never changes training (tested).
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+import traceback
+from collections.abc import Callable
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+from stable_baselines3.common.utils import safe_mean
+
+from clipdecay import rundir
+from clipdecay.envs import make_vec_env
+from clipdecay.spec import RunSpec
+
+ProgressFn = Callable[[dict[str, Any]], None]
+"""Called after every update with the ``updates.csv`` row plus ``total_timesteps`` and ``last100``."""
+
+_ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
+_VERSIONED = ("clipdecay", "stable-baselines3", "sb3-contrib", "torch", "gymnasium", "pybullet", "numpy")
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of python and of the libraries that shape a run, for ``spec.json``."""
+    versions = {"python": platform.python_version()}
+    for name in _VERSIONED:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def build_model(spec: RunSpec, env: Any, tensorboard_log: str | None = None) -> PPO:
+    """SB3's PPO with every hyperparameter of ``spec`` (nothing left to SB3's defaults by accident)."""
+    policy_kwargs = dict(
+        net_arch=dict(pi=list(spec.net_arch_pi), vf=list(spec.net_arch_vf)),
+        activation_fn=_ACTIVATIONS[spec.activation],
+        ortho_init=spec.ortho_init,
+        log_std_init=spec.log_std_init,
+    )
+    return PPO(
+        "MlpPolicy",
+        env,
+        learning_rate=spec.learning_rate_schedule(),
+        n_steps=spec.n_steps,
+        batch_size=spec.batch_size,
+        n_epochs=spec.n_epochs,
+        gamma=spec.gamma,
+        gae_lambda=spec.gae_lambda,
+        clip_range=spec.clip_schedule(),
+        clip_range_vf=None,
+        normalize_advantage=spec.normalize_advantage,
+        ent_coef=spec.ent_coef,
+        vf_coef=spec.vf_coef,
+        max_grad_norm=spec.max_grad_norm,
+        use_sde=spec.use_sde,
+        sde_sample_freq=spec.sde_sample_freq,
+        policy_kwargs=policy_kwargs,
+        tensorboard_log=tensorboard_log,
+        seed=spec.seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+class UpdateLog(BaseCallback):
+    """Writes one ``updates.csv`` row per PPO update, the last one included.
+
+    SB3 records ``train/*`` values in ``train()``; the next rollout starts (or training ends) before
+    the logger is dumped, so those values are read there.
+
+    :param path: the ``updates.csv`` to write.
+    :param progress: called with each row (plus ``total_timesteps`` and ``last100``), or None.
+    """
+
+    def __init__(self, path: Path, total_timesteps: int, progress: ProgressFn | None = None):
+        super().__init__()
+        self.path = path
+        self.total_timesteps = total_timesteps
+        self.progress = progress
+        self.updates_logged = 0
+        self._seen_gradient_steps = 0
+        self._log: rundir.CsvLog | None = None
+        self._start_time = 0.0
+
+    def _on_training_start(self) -> None:
+        self._log = rundir.CsvLog(self.path, rundir.UPDATE_COLUMNS)
+        self._start_time = time.time()
+
+    def _on_rollout_start(self) -> None:
+        self._log_update_if_new()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        self._log_update_if_new()
+        assert self._log is not None
+        self._log.close()
+
+    def _log_update_if_new(self) -> None:
+        if self.model._n_updates == self._seen_gradient_steps:  # no train() since the last row
+            return
+        self._seen_gradient_steps = self.model._n_updates
+        self.updates_logged += 1
+        values = self.model.logger.name_to_value
+        elapsed = max(time.time() - self._start_time, 1e-9)
+        row = {
+            "update": self.updates_logged,
+            "timestep": self.model.num_timesteps,
+            "progress_remaining": self.model._current_progress_remaining,
+            "clip_range": values["train/clip_range"],
+            "clip_fraction": values["train/clip_fraction"],
+            "approx_kl": values["train/approx_kl"],
+            "entropy": -values["train/entropy_loss"],
+            "policy_loss": values["train/policy_gradient_loss"],
+            "value_loss": values["train/value_loss"],
+            "learning_rate": values["train/learning_rate"],
+            "explained_variance": values["train/explained_variance"],
+            "fps": int(self.model.num_timesteps / elapsed),
+        }
+        assert self._log is not None
+        self._log.write(row)
+        if self.progress is not None:
+            episodes = [info["r"] for info in self.model.ep_info_buffer]
+            last100 = float(safe_mean(episodes)) if episodes else None
+            self.progress({**row, "total_timesteps": self.total_timesteps, "last100": last100})
+
+
+class EvaluationLog(EvalCallback):
+    """rl-zoo3's periodic evaluation, also written to ``evaluations.csv`` (one row per episode).
+
+    :param eval_env: the evaluation env (``make_vec_env(spec, for_evaluation=True)``).
+    :param run_dir: where ``evaluations.csv`` and ``evaluations.npz`` go.
+    :param every_timesteps: env steps between evaluations (the zoo's ``eval_freq``; SB3 counts
+        callback calls, so it is divided by the number of envs, as the zoo does).
+    :param episodes: episodes per evaluation.
+    :param n_envs: the training env's number of envs.
+    """
+
+    def __init__(self, eval_env: Any, run_dir: Path, every_timesteps: int, episodes: int, n_envs: int):
+        super().__init__(
+            eval_env,
+            n_eval_episodes=episodes,
+            eval_freq=max(every_timesteps // n_envs, 1),
+            log_path=str(run_dir),
+            deterministic=True,
+            verbose=0,
+            warn=False,
+        )
+        self._rows = rundir.CsvLog(Path(run_dir) / rundir.EVALUATIONS_FILE, rundir.EVALUATION_COLUMNS)
+
+    def _on_step(self) -> bool:
+        evaluations_before = len(self.evaluations_timesteps)
+        keep_going = super()._on_step()
+        if len(self.evaluations_timesteps) > evaluations_before:
+            timestep = self.evaluations_timesteps[-1]
+            returns, lengths = self.evaluations_results[-1], self.evaluations_length[-1]
+            for episode, (ret, length) in enumerate(zip(returns, lengths)):
+                self._rows.write({"timestep": timestep, "episode": episode, "return": ret, "length": length})
+        return keep_going
+
+    def _on_training_end(self) -> None:
+        self._rows.close()
+
+
+def train(
+    spec: RunSpec,
+    run_dir: Path,
+    progress: ProgressFn | None = None,
+    tensorboard_log: str | Path | None = None,
+) -> None:
+    """Train ``spec`` with SB3 PPO and write the run directory ``run_dir`` (created if missing).
+
+    ``result.json`` is written last, atomically: ``status: done`` with the headline metrics, or
+    ``status: failed`` with the error and traceback, after which the exception is raised again.
+    An interrupt (Ctrl-C) writes no ``result.json``: the run stays incomplete and is redone.
+
+    :param spec: the run.
+    :param run_dir: the run directory (normally ``spec.run_dir(out)``, prepared by ``rundir.prepare``).
+    :param progress: called after every update (see ``ProgressFn``), e.g. to draw a progress bar.
+    :param tensorboard_log: also write SB3's usual TensorBoard logs under this directory.
+    """
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    rundir.write_spec(run_dir, spec.to_json(), library_versions())
+    started = time.time()
+    torch.set_num_threads(spec.torch_threads)
+    model = None
+    try:
+        env = make_vec_env(spec, monitor_path=run_dir / rundir.MONITOR_FILE)
+        model = build_model(spec, env, str(tensorboard_log) if tensorboard_log is not None else None)
+        callbacks: list[BaseCallback] = [UpdateLog(run_dir / rundir.UPDATES_FILE, spec.total_timesteps, progress)]
+        if spec.eval_freq > 0:
+            eval_env = make_vec_env(spec, for_evaluation=True)
+            callbacks.append(EvaluationLog(eval_env, run_dir, spec.eval_freq, spec.eval_episodes, spec.n_envs))
+        model.learn(
+            total_timesteps=spec.total_timesteps,
+            callback=callbacks,
+            tb_log_name=f"{spec.env_id}_{spec.schedule}_seed{spec.seed}",
+        )
+        env.close()
+        returns = rundir.read_monitor(run_dir)["r"].to_numpy()
+        if not np.all(np.isfinite(returns)):
+            raise FloatingPointError(f"{int(np.sum(~np.isfinite(returns)))} episode return(s) are not finite")
+        model.save(run_dir / "model.zip")
+        if model.get_vec_normalize_env() is not None:
+            model.get_vec_normalize_env().save(str(run_dir / "vecnormalize.pkl"))
+        rundir.write_result(
+            run_dir,
+            {
+                "status": "done",
+                "error": None,
+                "wall_seconds": time.time() - started,
+                "total_timesteps": int(model.num_timesteps),
+                **rundir.headline_metrics(returns),
+            },
+        )
+    except Exception as err:  # a KeyboardInterrupt leaves the run incomplete, to be redone
+        rundir.write_result(
+            run_dir,
+            {
+                "status": "failed",
+                "error": f"{type(err).__name__}: {err}\n{traceback.format_exc()}",
+                "wall_seconds": time.time() - started,
+                "total_timesteps": int(model.num_timesteps) if model is not None else 0,
+            },
+        )
+        raise

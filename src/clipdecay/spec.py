@@ -1,0 +1,391 @@
+"""RunSpec (one training run, every hyperparameter resolved) and Suite (a grid of them).
+
+A suite is a YAML file read with ``yaml.safe_load`` (nothing is ever eval'ed)::
+
+    name: paper
+    engine: sb3
+    seeds: 5                     # seeds 0..4 unless the caller picks others
+    schedules:                   # the arms; `initial` comes from each task's clip_range_initial
+      constant: {type: constant}
+      linear: {type: linear}
+      exponential: {type: exponential, alpha: 0.99}
+    defaults: {...}              # RunSpec fields for every task
+    tasks:
+      CartPole-v1: {clip_range_initial: 0.2, n_envs: 8, ...}
+    overrides: {...}             # RunSpec fields applied after the task's own (optional)
+
+A suite may say ``extends: paper``: it starts from that suite; ``defaults`` and ``overrides`` are
+merged key by key, ``tasks`` (when given) lists the tasks to keep, each merged over the parent's task
+of the same id, and every other key replaces the parent's.
+
+Every error names the file and the field (``paper.yaml: tasks.CartPole-v1.n_steps: ...``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from clipdecay.schedules import Schedule, ScheduleError, schedule_from_config
+
+from clipdecay.engines import ENGINE_MODULES
+
+ENGINES = tuple(ENGINE_MODULES)
+GRID_FIELDS = ("suite", "engine", "env_id", "schedule", "seed")
+
+
+class SpecError(ValueError):
+    """A suite, a spec or an override that cannot be used; the message names the field."""
+
+
+class RunSpec(BaseModel):
+    """One training run, fully resolved. Field defaults are SB3's PPO defaults.
+
+    The grid coordinates (``suite, engine, env_id, schedule, seed``) name the run directory; the
+    rest is the experiment. Everything is plain JSON so that ``spec.json`` can store and compare it.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    # grid coordinates
+    suite: str = Field(min_length=1, description="name of the suite the run belongs to")
+    engine: str = Field(default="sb3", description=f"training engine, one of {ENGINES}")
+    env_id: str = Field(min_length=1, description="Gymnasium id (Pendulum-v0 and the PyBullet ids included)")
+    schedule: str = Field(min_length=1, description="name of the clip-range arm (constant, linear, ...)")
+    seed: int = Field(ge=0)
+
+    # the experiment
+    clip_range: dict[str, Any] = Field(description="clip-range schedule mapping, e.g. {type: linear, initial: 0.2}")
+    total_timesteps: int = Field(default=1_000_000, gt=0)
+    n_envs: int = Field(default=1, gt=0)
+    n_steps: int = Field(default=2048, gt=0)
+    batch_size: int = Field(default=64, gt=1)
+    n_epochs: int = Field(default=10, gt=0)
+    gamma: float = Field(default=0.99, gt=0, le=1)
+    gae_lambda: float = Field(default=0.95, ge=0, le=1)
+    learning_rate: float | dict[str, Any] = Field(default=3e-4, description="a number or a schedule mapping")
+    ent_coef: float = Field(default=0.0, ge=0)
+    vf_coef: float = Field(default=0.5, ge=0)
+    max_grad_norm: float = Field(default=0.5, gt=0)
+    normalize_advantage: bool = True
+    use_sde: bool = False
+    sde_sample_freq: int = Field(default=-1, ge=-1)
+    net_arch_pi: list[int] = Field(default_factory=lambda: [64, 64])
+    net_arch_vf: list[int] = Field(default_factory=lambda: [64, 64])
+    activation: Literal["tanh", "relu"] = "tanh"
+    ortho_init: bool = True
+    log_std_init: float = 0.0
+    normalize_obs: bool = Field(default=False, description="VecNormalize observations")
+    normalize_reward: bool = Field(default=False, description="VecNormalize rewards (returns-based scaling)")
+    time_feature: bool = Field(default=False, description="sb3-contrib TimeFeatureWrapper")
+    bootstrap_timeouts: bool = Field(
+        default=True,
+        description="true: bootstrap the value at a time-limit cut (SB3 >= 1.4); false: a cut is terminal (SB3 0.10)",
+    )
+    eval_freq: int = Field(default=0, ge=0, description="env steps between deterministic evaluations; 0: none")
+    eval_episodes: int = Field(default=5, gt=0)
+    torch_threads: int = Field(default=1, gt=0)
+
+    @field_validator("engine")
+    @classmethod
+    def _known_engine(cls, value: str) -> str:
+        if value not in ENGINES:
+            raise ValueError(f"expected one of {list(ENGINES)}, got {value!r}")
+        return value
+
+    @field_validator("env_id")
+    @classmethod
+    def _known_env(cls, value: str) -> str:
+        from clipdecay.envs import check_env_id
+
+        check_env_id(value)
+        return value
+
+    @field_validator("clip_range")
+    @classmethod
+    def _valid_clip_range(cls, value: dict[str, Any]) -> dict[str, Any]:
+        return _checked_schedule(value).to_config()
+
+    @field_validator("learning_rate")
+    @classmethod
+    def _valid_learning_rate(cls, value: float | dict[str, Any]) -> float | dict[str, Any]:
+        if isinstance(value, dict):
+            return _checked_schedule(value).to_config()
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"expected a number > 0 or a schedule mapping, got {value!r}")
+        return value
+
+    @field_validator("net_arch_pi", "net_arch_vf")
+    @classmethod
+    def _positive_layers(cls, value: list[int]) -> list[int]:
+        if not value or any(width <= 0 for width in value):
+            raise ValueError(f"expected a non-empty list of positive layer widths, got {value!r}")
+        return value
+
+    @model_validator(mode="after")
+    def _consistent(self) -> RunSpec:
+        rollout = self.n_steps * self.n_envs
+        if self.batch_size > rollout:
+            raise ValueError(
+                f"batch_size ({self.batch_size}) is larger than a rollout (n_steps * n_envs = {rollout})"
+            )
+        return self
+
+    # --- what engines use ---
+
+    def clip_schedule(self) -> Schedule:
+        """The clip range as a schedule object (usable as SB3's ``clip_range=``)."""
+        return schedule_from_config(self.clip_range, "clip_range")
+
+    def learning_rate_schedule(self) -> Schedule | float:
+        """The learning rate: a float, or a schedule object when the spec gives a mapping."""
+        if isinstance(self.learning_rate, dict):
+            return schedule_from_config(self.learning_rate, "learning_rate")
+        return self.learning_rate
+
+    def run_dir(self, out: Path) -> Path:
+        """``<out>/<suite>/<engine>/<env_id>/<schedule>/seed_<k>``."""
+        return Path(out) / self.suite / self.engine / self.env_id / self.schedule / f"seed_{self.seed}"
+
+    def to_json(self) -> dict[str, Any]:
+        return self.model_dump(mode="json")
+
+    def with_overrides(self, overrides: Mapping[str, Any], where: str = "--set") -> RunSpec:
+        """A copy with ``overrides`` applied and validated again (``clip_range.alpha`` reaches into a mapping)."""
+        return _build_spec({**self.to_json(), **_merge_dotted(self.to_json(), overrides, where)}, where)
+
+
+def _checked_schedule(value: Mapping[str, Any]) -> Schedule:
+    try:
+        return schedule_from_config(value, "schedule")
+    except ScheduleError as err:
+        raise ValueError(str(err).removeprefix("schedule").removeprefix(": ").removeprefix(".")) from None
+
+
+def _format_validation_error(err: ValidationError, where: str) -> str:
+    parts = []
+    for problem in err.errors():
+        field = ".".join(str(part) for part in problem["loc"])
+        message = problem["msg"].removeprefix("Value error, ")
+        if problem["type"] == "extra_forbidden":
+            message = f"unknown field (known fields: {', '.join(RunSpec.model_fields)})"
+        elif "input" in problem and problem["type"] not in ("missing", "value_error"):
+            message += f" (got {problem['input']!r})"
+        joiner = " " if where.startswith("--") else "."  # "--set n_steps: ..." / "paper.yaml: tasks.X.n_steps: ..."
+        parts.append(f"{where}{joiner}{field}: {message}" if field else f"{where}: {message}")
+    return "; ".join(parts)
+
+
+def _build_spec(fields: Mapping[str, Any], where: str) -> RunSpec:
+    try:
+        return RunSpec(**fields)
+    except ValidationError as err:
+        raise SpecError(_format_validation_error(err, where)) from None
+
+
+def _merge_dotted(base: Mapping[str, Any], overrides: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """Turn ``{"clip_range.alpha": 0.9}`` into ``{"clip_range": {...base..., "alpha": 0.9}}``."""
+    merged: dict[str, Any] = {}
+    for key, value in overrides.items():
+        field, _, inner = key.partition(".")
+        if field in GRID_FIELDS:
+            raise SpecError(f"{where} {key}: a grid coordinate, not a hyperparameter; choose it with its own option")
+        if field not in RunSpec.model_fields:
+            raise SpecError(f"{where} {key}: unknown field (known fields: {', '.join(RunSpec.model_fields)})")
+        if inner:
+            current = merged.get(field, base.get(field))
+            if not isinstance(current, dict):
+                raise SpecError(f"{where} {key}: {field} is not a mapping, set it whole")
+            merged[field] = {**current, inner: value}
+        else:
+            merged[field] = value
+    return merged
+
+
+def parse_overrides(pairs: Sequence[str]) -> dict[str, Any]:
+    """``["total_timesteps=4096", "clip_range.alpha=0.95"]`` -> a mapping; values are YAML scalars."""
+    overrides: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key.strip():
+            raise SpecError(f"--set {pair!r}: expected key=value, e.g. total_timesteps=4096")
+        try:
+            overrides[key.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise SpecError(f"--set {pair!r}: the value is not valid YAML ({err.problem})") from None
+    return overrides
+
+
+# --- suites -------------------------------------------------------------------------------------
+
+
+class _SuiteFile(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    extends: str | None = None
+    engine: str = "sb3"
+    seeds: int = Field(default=5, gt=0)
+    schedules: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    defaults: dict[str, Any] = Field(default_factory=dict)
+    tasks: dict[str, dict[str, Any] | None] = Field(default_factory=dict)
+    overrides: dict[str, Any] = Field(default_factory=dict)
+
+
+class Suite:
+    """A grid of runs: tasks x schedules x seeds, each a validated RunSpec.
+
+    Build one with ``load_suite(name_or_path)``. Every task x schedule spec is validated when the
+    suite loads, so a bad file fails before any training starts.
+    """
+
+    def __init__(self, raw: _SuiteFile, source: str):
+        self.name = raw.name
+        self.description = raw.description
+        self.engine = raw.engine
+        self.seeds = raw.seeds
+        self.source = source
+        self._raw = raw
+        if not raw.schedules:
+            raise SpecError(f"{source}: schedules: at least one schedule is needed")
+        if not raw.tasks:
+            raise SpecError(f"{source}: tasks: at least one task is needed")
+        self.schedules = tuple(raw.schedules)
+        self.tasks = tuple(raw.tasks)
+        for env_id in self.tasks:  # validate every cell now, with the seed as the only unknown
+            for schedule in self.schedules:
+                self.spec(env_id, schedule, seed=0)
+
+    def spec(
+        self,
+        env_id: str,
+        schedule: str,
+        seed: int,
+        overrides: Mapping[str, Any] | None = None,
+        engine: str | None = None,
+    ) -> RunSpec:
+        """The RunSpec of one cell.
+
+        :param env_id: a task of the suite, or any other registered Gymnasium id (it then takes the
+            suite's ``defaults``, which are SB3's PPO defaults unless the suite says otherwise).
+        :param schedule: one of the suite's schedule names.
+        :param seed: the seed (>= 0).
+        :param overrides: fields to change (``--set``), validated like the file.
+        :param engine: the engine, when not the suite's.
+        """
+        if schedule not in self._raw.schedules:
+            raise SpecError(f"{self.source}: unknown schedule {schedule!r}; this suite has {list(self.schedules)}")
+        task = self._raw.tasks.get(env_id)
+        where = f"{self.source}: tasks.{env_id}" if env_id in self._raw.tasks else f"{self.source}: defaults"
+        fields = {**self._raw.defaults, **(task or {}), **self._raw.overrides}
+        initial = fields.pop("clip_range_initial", None)
+        clip = dict(self._raw.schedules[schedule])
+        if "initial" not in clip:
+            if initial is None:
+                raise SpecError(
+                    f"{where}.clip_range_initial: missing (schedule {schedule!r} gives no 'initial' either)"
+                )
+            clip["initial"] = initial
+        fields.update(
+            suite=self.name,
+            engine=engine or self.engine,
+            env_id=env_id,
+            schedule=schedule,
+            seed=seed,
+            clip_range=clip,
+        )
+        spec = _build_spec(fields, where)
+        return spec.with_overrides(overrides) if overrides else spec
+
+    def expand(
+        self,
+        envs: Sequence[str] | None = None,
+        schedules: Sequence[str] | None = None,
+        seeds: Sequence[int] | None = None,
+        overrides: Mapping[str, Any] | None = None,
+        engine: str | None = None,
+    ) -> list[RunSpec]:
+        """Every cell of the grid, env-major, then schedule, then seed."""
+        for name, known, chosen in (("env", self.tasks, envs), ("schedule", self.schedules, schedules)):
+            unknown = sorted(set(chosen or ()) - set(known))
+            if unknown:
+                raise SpecError(f"{self.source}: unknown {name}(s) {unknown}; this suite has {list(known)}")
+        seed_list = list(seeds) if seeds is not None else list(range(self.seeds))
+        return [
+            self.spec(env_id, schedule, seed, overrides, engine)
+            for env_id in (envs or self.tasks)
+            for schedule in (schedules or self.schedules)
+            for seed in seed_list
+        ]
+
+    def __iter__(self) -> Iterator[RunSpec]:
+        return iter(self.expand())
+
+    def __repr__(self) -> str:
+        return f"Suite({self.name!r}: {len(self.tasks)} tasks x {len(self.schedules)} schedules x {self.seeds} seeds)"
+
+
+def packaged_suites() -> list[str]:
+    """Names of the suites shipped in ``clipdecay/suites``."""
+    return sorted(p.name.removesuffix(".yaml") for p in resources.files("clipdecay.suites").iterdir() if p.name.endswith(".yaml"))
+
+
+def _read_suite_file(name_or_path: str | Path, chain: tuple[str, ...] = ()) -> tuple[_SuiteFile, str]:
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        if not path.exists():
+            raise SpecError(f"{path}: no such suite file")
+        text, source = path.read_text(), str(path)
+    elif str(name_or_path) in packaged_suites():
+        resource = resources.files("clipdecay.suites") / f"{name_or_path}.yaml"
+        text, source = resource.read_text(), f"{name_or_path}.yaml"
+    else:
+        raise SpecError(f"unknown suite {str(name_or_path)!r}: give a suite file or one of {packaged_suites()}")
+    if source in chain:
+        raise SpecError(f"{source}: extends itself through {' -> '.join(chain)}")
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise SpecError(f"{source}: not valid YAML: {err}") from None
+    if not isinstance(data, dict):
+        raise SpecError(f"{source}: expected a mapping at the top level")
+    try:
+        raw = _SuiteFile(**data)
+    except ValidationError as err:
+        raise SpecError(_format_validation_error(err, source)) from None
+    if raw.extends is None:
+        return raw, source
+    parent_ref = raw.extends
+    if path.exists() and not Path(parent_ref).is_absolute() and (path.parent / parent_ref).exists():
+        parent_ref = str(path.parent / parent_ref)
+    parent, _ = _read_suite_file(parent_ref, (*chain, source))
+    return _extend(parent, raw, data, source), source
+
+
+def _extend(parent: _SuiteFile, child: _SuiteFile, given: Mapping[str, Any], source: str) -> _SuiteFile:
+    merged = parent.model_dump()
+    for key in ("name", "description", "engine", "seeds", "schedules"):
+        if key in given:
+            merged[key] = given[key]
+    merged["defaults"] = {**parent.defaults, **child.defaults}
+    merged["overrides"] = {**parent.overrides, **child.overrides}
+    if "tasks" in given:
+        unknown = [env for env in child.tasks if env not in parent.tasks and not child.tasks[env]]
+        if unknown:
+            raise SpecError(f"{source}: tasks: {unknown} are not tasks of {child.extends!r} and give no settings")
+        merged["tasks"] = {env: {**(parent.tasks.get(env) or {}), **(child.tasks[env] or {})} for env in child.tasks}
+    merged["extends"] = None
+    return _SuiteFile(**merged)
+
+
+def load_suite(name_or_path: str | Path) -> Suite:
+    """Load and validate a suite: a packaged suite's name (``paper``, ``paper-modern``, ``quick``) or a YAML path."""
+    raw, source = _read_suite_file(name_or_path)
+    return Suite(raw, source)
