@@ -1,0 +1,153 @@
+"""``clipdecay``: train one run, list a suite's grid, write the report.
+
+Every input is checked before any training starts; a bad one is a one-line error and exit code 2.
+A run that fails while training exits with 1 (its ``result.json`` holds the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from clipdecay import rundir
+from clipdecay.spec import SpecError, load_suite, packaged_suites, parse_overrides
+
+DEFAULT_OUT = Path("runs")
+
+
+class UsageError(Exception):
+    """Bad input found before any work started."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="clipdecay", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    train = commands.add_parser("train", help="train one run with a suite's hyperparameters for the task")
+    train.add_argument("--env", required=True, help="a task of the suite, or any Gymnasium id (suite defaults)")
+    train.add_argument("--schedule", required=True, help="a schedule of the suite: constant, linear, exponential")
+    train.add_argument("--seed", type=int, required=True)
+    train.add_argument("--suite", default="paper", help="a packaged suite's name or a suite file (default: paper)")
+    train.add_argument("--timesteps", type=int, help="total env steps (default: the suite's budget)")
+    train.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output root (default: runs)")
+    train.add_argument("--engine", help="training engine (default: the suite's, sb3)")
+    train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field; repeatable")
+    train.add_argument("--tensorboard", type=Path, metavar="DIR", help="also write SB3's TensorBoard logs here")
+    train.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    listing = commands.add_parser("list", help="the packaged suites, or the runs of one suite and their status")
+    listing.add_argument("suite", nargs="?", help="a packaged suite's name or a suite file")
+    listing.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output root to read run status from")
+    listing.add_argument("--as-train-args", action="store_true", help="one line of `clipdecay train` arguments per run")
+
+    report = commands.add_parser("report", help="Table 1, figures and report.html from a directory of runs")
+    report.add_argument("runs", type=Path, help="a directory of run directories (or of rl-zoo3 logs)")
+    report.add_argument("--out", type=Path, help="where the report goes (default: RUNS/report)")
+    report.add_argument("--format", default="md,html,csv,tex", help="comma-separated: md, html, csv, tex")
+    return parser
+
+
+def _train(args: argparse.Namespace) -> int:
+    suite = load_suite(args.suite)
+    overrides: dict[str, Any] = parse_overrides(args.set)
+    if args.timesteps is not None:
+        if args.timesteps <= 0:
+            raise UsageError(f"--timesteps: expected a positive number of env steps, got {args.timesteps}")
+        overrides["total_timesteps"] = args.timesteps
+    spec = suite.spec(args.env, args.schedule, args.seed, overrides, args.engine)
+    if args.env not in suite.tasks:
+        print(f"note: {args.env} is not a task of suite {suite.name!r}; using the suite's defaults", file=sys.stderr)
+    if args.tensorboard is not None:
+        try:
+            import tensorboard  # noqa: F401
+        except ImportError:
+            raise UsageError("--tensorboard needs the tensorboard package: pip install 'clipdecay[tensorboard]'") from None
+
+    from clipdecay.engines import get_train
+
+    engine_train = get_train(spec.engine)
+    run_dir = spec.run_dir(args.out)
+    if rundir.prepare(run_dir, spec.to_json()):
+        print(f"already done: {run_dir} (delete it to train again)")
+        return 0
+
+    bar = None if args.quiet else _progress_bar(spec.total_timesteps, f"{spec.env_id} {spec.schedule} seed {spec.seed}")
+    try:
+        engine_train(spec, run_dir, progress=bar.update_from if bar else None, tensorboard_log=args.tensorboard)
+    except Exception as err:
+        print(f"clipdecay: run failed: {type(err).__name__}: {err} (traceback in {run_dir / rundir.RESULT_FILE})", file=sys.stderr)
+        return 1
+    finally:
+        if bar is not None:
+            bar.close()
+    result = rundir.read_result(run_dir) or {}
+    print(
+        f"done: {run_dir}  last100 {_fmt(result.get('last100'))}  mean_all {_fmt(result.get('mean_all'))}  "
+        f"episodes {result.get('episodes')}  {result.get('wall_seconds', 0):.0f}s"
+    )
+    return 0
+
+
+def _fmt(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2f}"
+
+
+def _progress_bar(total: int, label: str) -> Any:
+    """A tqdm bar over env steps whose postfix shows fps and the mean of the last 100 episodes."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=label, unit="step", unit_scale=True, dynamic_ncols=True)
+
+    def update_from(row: dict[str, Any]) -> None:
+        bar.update(min(row["timestep"], total) - bar.n)
+        bar.set_postfix(fps=row["fps"], last100=_fmt(row["last100"]), clip=f"{row['clip_range']:.3f}", refresh=False)
+
+    bar.update_from = update_from
+    return bar
+
+
+def _list(args: argparse.Namespace) -> int:
+    if args.suite is None:
+        for name in packaged_suites():
+            suite = load_suite(name)
+            print(f"{name:14s} {suite!r}\n{'':14s} {suite.description}")
+        return 0
+    suite = load_suite(args.suite)
+    for spec in suite.expand():
+        if args.as_train_args:
+            print(f"--suite {args.suite} --env {spec.env_id} --schedule {spec.schedule} --seed {spec.seed}")
+            continue
+        run_dir = spec.run_dir(args.out)
+        result = rundir.read_result(run_dir)
+        status = result["status"] if result else ("incomplete" if run_dir.exists() else "pending")
+        print(f"{status:10s} {run_dir}")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    formats = [part.strip() for part in args.format.split(",") if part.strip()]
+    if not args.runs.is_dir():
+        raise UsageError(f"{args.runs}: no such directory")
+    from clipdecay.analysis.report import build_report
+
+    written = build_report(args.runs, args.out or args.runs / "report", formats)
+    for kind, path in written.items():
+        print(f"{kind:5s} {path}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    command = {"train": _train, "list": _list, "report": _report}[args.command]
+    try:
+        return command(args)
+    except (UsageError, SpecError, rundir.RunDirMismatch, ValueError) as err:
+        print(f"clipdecay: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
