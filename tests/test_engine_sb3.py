@@ -1,7 +1,6 @@
 """The SB3 engine end to end: the run directory, schedules as logged, determinism, every paper task."""
 
 import json
-import math
 
 import numpy as np
 import pandas as pd
@@ -14,7 +13,23 @@ from clipdecay.spec import load_suite
 
 
 def cli_train(tmp_path, *extra: str, schedule: str = "exponential", seed: int = 0) -> int:
-    return main(["train", "--env", "CartPole-v1", "--schedule", schedule, "--seed", str(seed), "--suite", "quick", "--out", str(tmp_path), "--quiet", *extra])
+    return main(
+        [
+            "train",
+            "--env",
+            "CartPole-v1",
+            "--schedule",
+            schedule,
+            "--seed",
+            str(seed),
+            "--suite",
+            "quick",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+            *extra,
+        ]
+    )
 
 
 def run_dir(tmp_path, schedule: str = "exponential", seed: int = 0, suite: str = "quick"):
@@ -67,7 +82,9 @@ def test_the_paper_budget_ends_near_0_0732(tmp_path) -> None:
     assert cli_train(tmp_path, "--set", "n_epochs=1", "--set", "eval_freq=0") == 0
     updates = rundir.read_updates(run_dir(tmp_path))
     assert len(updates) == 391 and updates["progress_remaining"].iloc[-1] < 0
-    np.testing.assert_allclose(updates["clip_range"], 0.2 * 0.99 ** (100 * (1 - updates["progress_remaining"])), rtol=1e-12)
+    np.testing.assert_allclose(
+        updates["clip_range"], 0.2 * 0.99 ** (100 * (1 - updates["progress_remaining"])), rtol=1e-12
+    )
     assert updates["clip_range"].iloc[-1] == pytest.approx(0.0732, abs=1e-4)
 
 
@@ -81,7 +98,9 @@ def test_same_seed_same_numbers(tmp_path) -> None:
     train(spec, tmp_path / "b")
     pd.testing.assert_frame_equal(episode_table(tmp_path / "a"), episode_table(tmp_path / "b"))
     columns = [c for c in rundir.UPDATE_COLUMNS if c != "fps"]
-    pd.testing.assert_frame_equal(rundir.read_updates(tmp_path / "a")[columns], rundir.read_updates(tmp_path / "b")[columns])
+    pd.testing.assert_frame_equal(
+        rundir.read_updates(tmp_path / "a")[columns], rundir.read_updates(tmp_path / "b")[columns]
+    )
     other = spec.model_copy(update={"seed": 4})
     train(other, tmp_path / "c")
     assert not episode_table(tmp_path / "a").equals(episode_table(tmp_path / "c"))
@@ -89,7 +108,9 @@ def test_same_seed_same_numbers(tmp_path) -> None:
 
 def test_evaluation_is_logged_and_never_changes_training(tmp_path) -> None:
     quick = load_suite("quick")
-    with_eval = quick.spec("CartPole-v1", "constant", 1, {"total_timesteps": 3072, "eval_freq": 1024, "eval_episodes": 3})
+    with_eval = quick.spec(
+        "CartPole-v1", "constant", 1, {"total_timesteps": 3072, "eval_freq": 1024, "eval_episodes": 3}
+    )
     without = with_eval.with_overrides({"eval_freq": 0})
     train(with_eval, tmp_path / "eval")
     train(without, tmp_path / "plain")
@@ -117,7 +138,12 @@ SMOKE = {
 @pytest.mark.parametrize("env_id", list(SMOKE))
 def test_smoke_every_paper_task(tmp_path, env_id) -> None:
     suite = load_suite("paper")
-    overrides = {"total_timesteps": 2 * suite.spec(env_id, "linear", 0, SMOKE[env_id]).n_envs * SMOKE[env_id].get("n_steps", 32), "eval_freq": 512, "eval_episodes": 1, **SMOKE[env_id]}
+    overrides = {
+        "total_timesteps": 2 * suite.spec(env_id, "linear", 0, SMOKE[env_id]).n_envs * SMOKE[env_id].get("n_steps", 32),
+        "eval_freq": 512,
+        "eval_episodes": 1,
+        **SMOKE[env_id],
+    }
     spec = suite.spec(env_id, "exponential", 0, overrides)
     directory = spec.run_dir(tmp_path)
     train(spec, directory)
@@ -161,7 +187,10 @@ def test_an_incomplete_run_is_redone_from_scratch(tmp_path) -> None:
     [
         (["--env", "CartPol-v1", "--schedule", "linear"], "unknown Gymnasium environment 'CartPol-v1'"),
         (["--env", "CartPole-v1", "--schedule", "cosine"], "unknown schedule 'cosine'"),
-        (["--env", "CartPole-v1", "--schedule", "linear", "--set", "n_epochs=0"], "--set n_epochs: Input should be greater than 0"),
+        (
+            ["--env", "CartPole-v1", "--schedule", "linear", "--set", "n_epochs=0"],
+            "--set n_epochs: Input should be greater than 0",
+        ),
         (["--env", "CartPole-v1", "--schedule", "linear", "--set", "n_epochs"], "expected key=value"),
         (["--env", "CartPole-v1", "--schedule", "linear", "--timesteps", "-5"], "--timesteps: expected a positive"),
         (["--env", "CartPole-v1", "--schedule", "linear", "--engine", "tf"], "engine: expected one of"),
@@ -188,6 +217,8 @@ def test_list_shows_status(tmp_path, capsys) -> None:
     assert main(["list", "quick", "--out", str(tmp_path)]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 15
-    assert sum(line.startswith("done") for line in lines) == 1 and sum(line.startswith("pending") for line in lines) == 14
+    assert (
+        sum(line.startswith("done") for line in lines) == 1 and sum(line.startswith("pending") for line in lines) == 14
+    )
     assert main(["list", "quick", "--as-train-args"]) == 0
     assert capsys.readouterr().out.splitlines()[0] == "--suite quick --env CartPole-v1 --schedule constant --seed 0"

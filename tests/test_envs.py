@@ -55,13 +55,15 @@ def run_steps(venv, n: int):
     infos_seen = []
     for _ in range(n):
         _, rewards, dones, infos = venv.step(actions)
-        infos_seen.extend(info for info, done in zip(infos, dones) if done)
+        infos_seen.extend(info for info, done in zip(infos, dones, strict=True) if done)
     return infos_seen
 
 
 @pytest.mark.parametrize("bootstrap", [True, False])
 def test_time_limit_flag_follows_bootstrap_timeouts(bootstrap: bool) -> None:
-    spec = load_suite("paper").spec("Pendulum-v0", "constant", 0, {"n_envs": 2, "n_steps": 32, "bootstrap_timeouts": bootstrap})
+    spec = load_suite("paper").spec(
+        "Pendulum-v0", "constant", 0, {"n_envs": 2, "n_steps": 32, "bootstrap_timeouts": bootstrap}
+    )
     venv = make_vec_env(spec)
     venv.seed(0)
     done_infos = run_steps(venv, 200)

@@ -59,7 +59,16 @@ def test_frozen() -> None:
 
 
 def test_sb3_save_load_keeps_the_schedule(tmp_path) -> None:
-    model = PPO("MlpPolicy", "CartPole-v1", n_steps=64, batch_size=32, clip_range=ExponentialClip(0.2), learning_rate=LinearClip(1e-3), seed=0, device="cpu")
+    model = PPO(
+        "MlpPolicy",
+        "CartPole-v1",
+        n_steps=64,
+        batch_size=32,
+        clip_range=ExponentialClip(0.2),
+        learning_rate=LinearClip(1e-3),
+        seed=0,
+        device="cpu",
+    )
     model.learn(128)
     model.save(tmp_path / "model.zip")
     loaded = PPO.load(tmp_path / "model.zip", device="cpu")

@@ -29,7 +29,13 @@ def test_paper_suite_matches_setup(env_id: str) -> None:
     suite = load_suite("paper")
     for schedule in ("constant", "linear", "exponential"):
         spec = suite.spec(env_id, schedule, seed=3)
-        assert (spec.n_envs, spec.total_timesteps, spec.n_steps, spec.batch_size, spec.n_epochs) == (n_envs, total, n_steps, batch, epochs)
+        assert (spec.n_envs, spec.total_timesteps, spec.n_steps, spec.batch_size, spec.n_epochs) == (
+            n_envs,
+            total,
+            n_steps,
+            batch,
+            epochs,
+        )
         assert (spec.gamma, spec.gae_lambda, spec.learning_rate) == (gamma, lam, lr)
         assert spec.clip_range["initial"] == eps0 and spec.clip_range["type"] == schedule
         assert spec.bootstrap_timeouts is False
@@ -79,7 +85,10 @@ def test_quick_suite_is_paper_cartpole() -> None:
 def test_expand_grid_and_run_dir(tmp_path) -> None:
     specs = load_suite("paper").expand(envs=["Acrobot-v1", "CartPole-v1"], schedules=["linear"], seeds=[7, 9])
     assert [(s.env_id, s.schedule, s.seed) for s in specs] == [
-        ("Acrobot-v1", "linear", 7), ("Acrobot-v1", "linear", 9), ("CartPole-v1", "linear", 7), ("CartPole-v1", "linear", 9)
+        ("Acrobot-v1", "linear", 7),
+        ("Acrobot-v1", "linear", 9),
+        ("CartPole-v1", "linear", 7),
+        ("CartPole-v1", "linear", 9),
     ]
     assert specs[0].run_dir(tmp_path) == tmp_path / "paper" / "sb3" / "Acrobot-v1" / "linear" / "seed_7"
 
@@ -97,7 +106,12 @@ def test_other_gymnasium_id_takes_defaults() -> None:
 
 def test_overrides() -> None:
     suite = load_suite("paper")
-    spec = suite.spec("CartPole-v1", "exponential", 0, parse_overrides(["total_timesteps=4096", "clip_range.alpha=0.95", "net_arch_pi=[32]"]))
+    spec = suite.spec(
+        "CartPole-v1",
+        "exponential",
+        0,
+        parse_overrides(["total_timesteps=4096", "clip_range.alpha=0.95", "net_arch_pi=[32]"]),
+    )
     assert spec.total_timesteps == 4096 and spec.clip_range["alpha"] == 0.95 and spec.net_arch_pi == [32]
     assert spec.clip_schedule()(0.0) == pytest.approx(0.2 * 0.95**100)
 

@@ -34,7 +34,9 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("--timesteps", type=int, help="total env steps (default: the suite's budget)")
     train.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output root (default: runs)")
     train.add_argument("--engine", help="training engine (default: the suite's, sb3)")
-    train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field; repeatable")
+    train.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field; repeatable"
+    )
     train.add_argument("--tensorboard", type=Path, metavar="DIR", help="also write SB3's TensorBoard logs here")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -64,7 +66,9 @@ def _train(args: argparse.Namespace) -> int:
         try:
             import tensorboard  # noqa: F401
         except ImportError:
-            raise UsageError("--tensorboard needs the tensorboard package: pip install 'clipdecay[tensorboard]'") from None
+            raise UsageError(
+                "--tensorboard needs the tensorboard package: pip install 'clipdecay[tensorboard]'"
+            ) from None
 
     from clipdecay.engines import get_train
 
@@ -78,7 +82,10 @@ def _train(args: argparse.Namespace) -> int:
     try:
         engine_train(spec, run_dir, progress=bar.update_from if bar else None, tensorboard_log=args.tensorboard)
     except Exception as err:
-        print(f"clipdecay: run failed: {type(err).__name__}: {err} (traceback in {run_dir / rundir.RESULT_FILE})", file=sys.stderr)
+        print(
+            f"clipdecay: run failed: {type(err).__name__}: {err} (traceback in {run_dir / rundir.RESULT_FILE})",
+            file=sys.stderr,
+        )
         return 1
     finally:
         if bar is not None:

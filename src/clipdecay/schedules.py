@@ -131,9 +131,7 @@ class ExponentialClip(Schedule):
         return f"ExponentialClip({self.initial:g}, alpha={self.alpha:g})"
 
 
-SCHEDULE_TYPES: dict[str, type[Schedule]] = {
-    cls.type_name: cls for cls in (ConstantClip, LinearClip, ExponentialClip)
-}
+SCHEDULE_TYPES: dict[str, type[Schedule]] = {cls.type_name: cls for cls in (ConstantClip, LinearClip, ExponentialClip)}
 
 
 def schedule_from_config(config: Mapping[str, Any] | float, where: str = "schedule") -> Schedule:

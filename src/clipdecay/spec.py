@@ -32,9 +32,8 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from clipdecay.schedules import Schedule, ScheduleError, schedule_from_config
-
 from clipdecay.engines import ENGINE_MODULES
+from clipdecay.schedules import Schedule, ScheduleError, schedule_from_config
 
 ENGINES = tuple(ENGINE_MODULES)
 GRID_FIELDS = ("suite", "engine", "env_id", "schedule", "seed")
@@ -132,9 +131,7 @@ class RunSpec(BaseModel):
     def _consistent(self) -> RunSpec:
         rollout = self.n_steps * self.n_envs
         if self.batch_size > rollout:
-            raise ValueError(
-                f"batch_size ({self.batch_size}) is larger than a rollout (n_steps * n_envs = {rollout})"
-            )
+            raise ValueError(f"batch_size ({self.batch_size}) is larger than a rollout (n_steps * n_envs = {rollout})")
         return self
 
     # --- what engines use ---
@@ -334,7 +331,9 @@ class Suite:
 
 def packaged_suites() -> list[str]:
     """Names of the suites shipped in ``clipdecay/suites``."""
-    return sorted(p.name.removesuffix(".yaml") for p in resources.files("clipdecay.suites").iterdir() if p.name.endswith(".yaml"))
+    return sorted(
+        p.name.removesuffix(".yaml") for p in resources.files("clipdecay.suites").iterdir() if p.name.endswith(".yaml")
+    )
 
 
 def _read_suite_file(name_or_path: str | Path, chain: tuple[str, ...] = ()) -> tuple[_SuiteFile, str]:

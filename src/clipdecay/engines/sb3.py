@@ -177,7 +177,7 @@ class EvaluationLog(EvalCallback):
         if len(self.evaluations_timesteps) > evaluations_before:
             timestep = self.evaluations_timesteps[-1]
             returns, lengths = self.evaluations_results[-1], self.evaluations_length[-1]
-            for episode, (ret, length) in enumerate(zip(returns, lengths)):
+            for episode, (ret, length) in enumerate(zip(returns, lengths, strict=True)):
                 self._rows.write({"timestep": timestep, "episode": episode, "return": ret, "length": length})
         return keep_going
 
