@@ -204,6 +204,7 @@ def train(
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / rundir.RESULT_FILE).unlink(missing_ok=True)  # a stale result must not mark this run complete
     rundir.write_spec(run_dir, spec.to_json(), library_versions())
     started = time.time()
     torch.set_num_threads(spec.torch_threads)
