@@ -1,0 +1,66 @@
+"""Analysis of clipdecay runs: load -> metrics -> stats -> Table 1, verdicts, figures, report.
+
+A small flat API of functions over runs, arrays and DataFrames (``docs/analysis.md``)::
+
+    from clipdecay import analysis
+
+    loaded = analysis.load_runs(Path("runs"))            # clipdecay run dirs and rl-zoo3 logs
+    table = analysis.metrics_table(loaded.runs)          # one row per run: mean_all, last100, ...
+    summary = analysis.summarize(table)                  # mean, std, 95% bootstrap CI, n
+    analysis.build_report(Path("runs"), Path("runs/report"))
+
+The analysis reads files only; it never imports an engine.
+"""
+
+from clipdecay.analysis.claims import PAPER_CLAIMS, Claim, judge_claims
+from clipdecay.analysis.load import ExcludedRun, LoadedRuns, Run, load_run_dir, load_runs, load_zoo_run
+from clipdecay.analysis.metrics import (
+    METRICS,
+    curve_mean,
+    evaluation_metrics,
+    last_episodes_mean_at,
+    metrics_table,
+    run_metrics,
+)
+from clipdecay.analysis.report import FORMATS, build_report
+from clipdecay.analysis.stats import (
+    aggregate_estimates,
+    bootstrap_difference_ci,
+    bootstrap_mean_ci,
+    group_differences,
+    minmax_normalize,
+    score_matrices,
+    summarize,
+)
+from clipdecay.analysis.table import paper_table1, table1_cells, table1_latex, table1_markdown
+
+__all__ = [
+    "PAPER_CLAIMS",
+    "Claim",
+    "judge_claims",
+    "ExcludedRun",
+    "LoadedRuns",
+    "Run",
+    "load_run_dir",
+    "load_runs",
+    "load_zoo_run",
+    "METRICS",
+    "curve_mean",
+    "evaluation_metrics",
+    "last_episodes_mean_at",
+    "metrics_table",
+    "run_metrics",
+    "FORMATS",
+    "build_report",
+    "aggregate_estimates",
+    "bootstrap_difference_ci",
+    "bootstrap_mean_ci",
+    "group_differences",
+    "minmax_normalize",
+    "score_matrices",
+    "summarize",
+    "paper_table1",
+    "table1_cells",
+    "table1_latex",
+    "table1_markdown",
+]

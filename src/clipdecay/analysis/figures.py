@@ -1,0 +1,246 @@
+"""Figures (matplotlib, drawn and saved with the Agg canvas), one color per schedule in every figure.
+
+* ``learning_curves_figure``: per task, the last-100 mean return against env steps on a common
+  grid, mean over seeds with a 95% bootstrap band (the paper's Fig. 3).
+* ``clipping_figure``: per task, clip fraction and clip range against the fraction of training
+  done (the paper's Fig. 2); only runs with ``updates.csv``.
+* ``iqm_figure`` and ``improvement_figure``: rliable's interval-estimate and
+  probability-of-improvement plots of ``stats.aggregate_estimates``.
+
+``save_figure`` writes PNG and SVG. Figures are ``matplotlib.figure.Figure`` objects bound to the Agg
+canvas, so no GUI backend is touched and importing this module changes no global backend; rliable's
+interval plot, which needs pyplot, is drawn with interactive mode off and closed after saving.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from rliable import plot_utils
+
+from clipdecay.analysis.load import Run
+from clipdecay.analysis.metrics import last_episodes_mean_at, metric
+from clipdecay.analysis.stats import columnwise_mean_ci
+from clipdecay.analysis.table import schedule_order, task_order
+
+SCHEDULE_COLORS: dict[str, str] = {  # Okabe-Ito, readable by color-blind readers
+    "constant": "#0072B2",
+    "linear": "#E69F00",
+    "exponential": "#009E73",
+    "unknown": "#7F7F7F",
+}
+_EXTRA_COLORS = ("#CC79A7", "#D55E00", "#56B4E9", "#F0E442", "#000000")
+GRID_POINTS = 100
+FIGURE_FORMATS: tuple[str, ...] = ("png", "svg")
+
+
+def schedule_color(schedule: str) -> str:
+    """The color of a schedule: fixed for the paper's three, stable for any other name.
+
+    :param schedule: the schedule name.
+    """
+    if schedule in SCHEDULE_COLORS:
+        return SCHEDULE_COLORS[schedule]
+    return _EXTRA_COLORS[sum(map(ord, schedule)) % len(_EXTRA_COLORS)]
+
+
+def _agg_figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _band(ax: Axes, x: np.ndarray, matrix: np.ndarray, schedule: str) -> None:
+    mean, low, high = columnwise_mean_ci(matrix)
+    color = schedule_color(schedule)
+    ax.plot(x, mean, color=color, label=f"{schedule} (n={matrix.shape[0]})", linewidth=1.6)
+    if not np.isnan(low).all():
+        ax.fill_between(x, low, high, color=color, alpha=0.2, linewidth=0)
+
+
+def learning_curves_figure(runs: Sequence[Run], title: str, points: int = GRID_POINTS) -> Figure:
+    """Mean over seeds of the last-100 return curve per task and schedule, with a 95% band.
+
+    Each run's curve is read at ``points`` evenly spaced step counts up to the task's largest
+    budget; grid points where some run of a schedule has no finished episode yet are not drawn.
+
+    :param runs: runs of one group.
+    :param title: the figure title.
+    :param points: grid points per curve.
+    """
+    tasks = task_order({run.env_id for run in runs})
+    columns = min(len(tasks), 3)
+    rows = int(np.ceil(len(tasks) / columns))
+    fig = _agg_figure(4.2 * columns, 3.2 * rows)
+    axes = fig.subplots(rows, columns, squeeze=False)
+    for ax, task in zip(axes.flat, tasks, strict=False):
+        task_runs = [run for run in runs if run.env_id == task]
+        grid = np.linspace(0, max(run.total_timesteps for run in task_runs), points + 1)[1:]
+        for schedule in schedule_order({run.schedule for run in task_runs}):
+            matrix = np.stack(
+                [
+                    last_episodes_mean_at(run.episodes["r"], run.episodes["timestep"], grid)
+                    for run in task_runs
+                    if run.schedule == schedule
+                ]
+            )
+            drawn = ~np.isnan(matrix).any(axis=0)
+            if drawn.any():
+                _band(ax, grid[drawn], matrix[:, drawn], schedule)
+        ax.set_title(task)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("mean return, last 100 episodes")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="small")
+    for ax in list(axes.flat)[len(tasks) :]:
+        ax.set_visible(False)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def clipping_figure(runs: Sequence[Run], title: str, points: int = GRID_POINTS) -> Figure | None:
+    """Clip fraction (top row) and clip range (bottom row) against the fraction of training done,
+    per task and schedule, mean over seeds with a 95% band; None when no run has ``updates.csv``.
+
+    :param runs: runs of one group.
+    :param title: the figure title.
+    :param points: grid points per curve.
+    """
+    with_updates = [run for run in runs if run.updates is not None and not run.updates.empty]
+    if not with_updates:
+        return None
+    tasks = task_order({run.env_id for run in with_updates})
+    fig = _agg_figure(4.2 * len(tasks), 6.4)
+    axes = fig.subplots(2, len(tasks), squeeze=False)
+    grid = np.linspace(0, 1, points + 1)
+    for column, task in enumerate(tasks):
+        task_runs = [run for run in with_updates if run.env_id == task]
+        for row, quantity in enumerate(("clip_fraction", "clip_range")):
+            ax = axes[row, column]
+            for schedule in schedule_order({run.schedule for run in task_runs}):
+                curves = []
+                for run in task_runs:
+                    if run.schedule != schedule:
+                        continue
+                    done = run.updates["timestep"].to_numpy(dtype=float) / run.total_timesteps
+                    curves.append(
+                        np.interp(grid, done, run.updates[quantity].to_numpy(dtype=float), left=np.nan, right=np.nan)
+                    )
+                matrix = np.stack(curves)
+                drawn = ~np.isnan(matrix).any(axis=0)
+                if drawn.any():
+                    _band(ax, grid[drawn], matrix[:, drawn], schedule)
+            ax.set_title(f"{task}: {quantity.replace('_', ' ')}")
+            ax.set_xlabel("fraction of training done")
+            ax.set_ylabel(quantity.replace("_", " "))
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize="small")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def iqm_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
+    """rliable's interval-estimate plot of the IQM of normalized scores, one panel per metric.
+
+    :param aggregates: ``stats.aggregate_estimates`` rows of one group (all metrics).
+    :param title: the figure title.
+    """
+    iqm = aggregates[aggregates["statistic"] == "iqm"]
+    schedules = schedule_order(iqm["schedule"].unique())
+    metric_names = [
+        name for name in dict.fromkeys(iqm["metric"]) if set(iqm[iqm["metric"] == name]["schedule"]) == set(schedules)
+    ]
+    if not metric_names or not schedules:
+        return None
+    points, intervals = {}, {}
+    for schedule in schedules:
+        rows = iqm[iqm["schedule"] == schedule].set_index("metric").loc[metric_names]
+        points[schedule] = rows["estimate"].to_numpy()
+        intervals[schedule] = rows[["ci_low", "ci_high"]].to_numpy().T
+    with plt.ioff():
+        fig, _ = plot_utils.plot_interval_estimates(
+            points,
+            intervals,
+            metric_names=[metric(name).label.replace(": ", ":\n") for name in metric_names],
+            algorithms=schedules,
+            colors={s: schedule_color(s) for s in schedules},
+            xlabel="IQM of min-max normalized score",
+            subfigure_width=3.6,
+            row_height=0.6,
+            xlabel_y_coordinate=-0.25,
+            wspace=0.25,
+        )
+    for ax in fig.axes:
+        ax.title.set_fontsize("medium")
+        ax.set_xlim(0, 1)
+        ax.set_xticks([0.0, 0.5, 1.0])
+        ax.tick_params(labelsize="medium")
+    fig.suptitle(title, y=1.25)
+    return fig
+
+
+def improvement_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
+    """rliable's probability-of-improvement plot, one panel per metric: P(schedule > constant).
+
+    :param aggregates: ``stats.aggregate_estimates`` rows of one group (all metrics).
+    :param title: the figure title.
+    """
+    poi = aggregates[aggregates["statistic"] == "probability_of_improvement"]
+    metric_names = list(dict.fromkeys(poi["metric"]))
+    if not metric_names:
+        return None
+    fig = _agg_figure(6.0, 1.9 * len(metric_names))
+    axes = fig.subplots(len(metric_names), 1, squeeze=False)
+    for ax, name in zip(axes.flat, metric_names, strict=True):
+        rows = poi[poi["metric"] == name]
+        rows = rows.set_index("schedule").loc[schedule_order(rows["schedule"].unique())].reset_index()
+        estimates = {f"{r['schedule']},{r['versus']}": r["estimate"] for _, r in rows.iterrows()}
+        intervals = {f"{r['schedule']},{r['versus']}": (r["ci_low"], r["ci_high"]) for _, r in rows.iterrows()}
+        plot_utils.plot_probability_of_improvement(
+            estimates,
+            intervals,
+            ax=ax,
+            colors=[schedule_color(s) for s in rows["schedule"]],
+            xticks=[0.0, 0.25, 0.5, 0.75, 1.0],
+            ticklabelsize="small",
+            labelsize="small",
+            left_ylabel="",
+            right_ylabel="",
+            xlabel="P(X > Y)" if ax is axes.flat[-1] else "",
+        )
+        ax.set_xlim(0, 1)
+        ax.axvline(0.5, color="k", linewidth=0.8, linestyle=":")
+        ax.set_title(metric(name).label, fontsize="small")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def save_figure(fig: Figure, directory: Path, stem: str) -> dict[str, Path]:
+    """Write ``fig`` as ``<stem>.png`` and ``<stem>.svg`` in ``directory``, then close it.
+
+    :param fig: the figure.
+    :param directory: the output folder (created if missing).
+    :param stem: the file name without extension.
+    :returns: the written paths by format.
+    """
+    directory.mkdir(parents=True, exist_ok=True)
+    written = {}
+    with matplotlib.rc_context({"svg.hashsalt": "clipdecay", "svg.fonttype": "none"}):
+        for extension in FIGURE_FORMATS:
+            path = directory / f"{stem}.{extension}"
+            metadata = {"Date": None} if extension == "svg" else {}
+            fig.savefig(path, dpi=110, bbox_inches="tight", metadata=metadata)
+            written[extension] = path
+    plt.close(fig)  # a no-op for figures pyplot does not manage
+    return written

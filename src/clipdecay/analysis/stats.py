@@ -1,0 +1,414 @@
+"""Statistics across seeds and tasks (``docs/analysis.md``, "Statistics").
+
+* Per task and schedule: mean, sample standard deviation, a 95% percentile bootstrap interval of
+  the mean over seeds (``scipy.stats.bootstrap``, 10,000 resamples, seeded), and n.
+* Across tasks (rliable, stratified bootstrap over runs within each task, 2,000 resamples, seeded):
+  the probability of improvement of each schedule over ``constant``, and the IQM of min-max
+  normalized scores.
+* Between two groups of runs (suites): the difference of means with a two-sample bootstrap interval.
+
+Every bootstrap is seeded (``seed``), so a report is the same each time it is built from the same runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+import scipy.stats
+from rliable import library as rly
+
+from clipdecay.analysis.metrics import METRIC_NAMES
+
+CONFIDENCE = 0.95
+BOOTSTRAP_REPS = 10_000
+AGGREGATE_REPS = 2_000
+DEFAULT_SEED = 0
+BASELINE = "constant"
+TIED_TASK_SCORE = 0.5  # the normalized score of every run of a task where all runs scored the same
+
+SUMMARY_COLUMNS: tuple[str, ...] = ("group", "metric", "env_id", "schedule", "mean", "std", "ci_low", "ci_high", "n")
+
+
+def bootstrap_mean_ci(
+    values: Sequence[float],
+    confidence: float = CONFIDENCE,
+    reps: int = BOOTSTRAP_REPS,
+    seed: int = DEFAULT_SEED,
+) -> tuple[float, float]:
+    """Percentile bootstrap confidence interval of the mean; (nan, nan) for fewer than 2 values.
+
+    :param values: one value per seed.
+    :param confidence: coverage of the interval (0.95).
+    :param reps: bootstrap resamples.
+    :param seed: seed of the resampling generator.
+    """
+    sample = np.asarray(values, dtype=float)
+    if sample.size < 2:
+        return (float("nan"), float("nan"))
+    result = scipy.stats.bootstrap(
+        (sample,),
+        np.mean,
+        confidence_level=confidence,
+        n_resamples=reps,
+        method="percentile",
+        rng=np.random.default_rng(seed),
+    )
+    return (float(result.confidence_interval.low), float(result.confidence_interval.high))
+
+
+def bootstrap_difference_ci(
+    sample: Sequence[float],
+    reference: Sequence[float],
+    confidence: float = CONFIDENCE,
+    reps: int = BOOTSTRAP_REPS,
+    seed: int = DEFAULT_SEED,
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of ``mean(sample) - mean(reference)``, the two resampled
+    independently; (nan, nan) when either has fewer than 2 values.
+
+    :param sample: one value per seed of the compared group.
+    :param reference: one value per seed of the reference group.
+    :param confidence: coverage of the interval.
+    :param reps: bootstrap resamples.
+    :param seed: seed of the resampling generator.
+    """
+    a, b = np.asarray(sample, dtype=float), np.asarray(reference, dtype=float)
+    if a.size < 2 or b.size < 2:
+        return (float("nan"), float("nan"))
+    result = scipy.stats.bootstrap(
+        (a, b),
+        _difference_of_means,
+        confidence_level=confidence,
+        n_resamples=reps,
+        method="percentile",
+        rng=np.random.default_rng(seed),
+    )
+    return (float(result.confidence_interval.low), float(result.confidence_interval.high))
+
+
+def _difference_of_means(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.mean(a, axis=axis) - np.mean(b, axis=axis)
+
+
+def intervals_overlap(first: tuple[float, float], second: tuple[float, float]) -> bool:
+    """Whether two closed intervals share a point.
+
+    :param first: (low, high).
+    :param second: (low, high).
+    """
+    return first[0] <= second[1] and second[0] <= first[1]
+
+
+def summarize(
+    runs_table: pd.DataFrame,
+    metrics: Sequence[str] = METRIC_NAMES,
+    confidence: float = CONFIDENCE,
+    reps: int = BOOTSTRAP_REPS,
+    seed: int = DEFAULT_SEED,
+) -> pd.DataFrame:
+    """Mean, std (ddof 1), bootstrap interval and n over seeds, per group, metric, task and schedule.
+
+    Runs without a reading of a metric (NaN) are not counted in its n; a cell with no reading at
+    all is left out.
+
+    :param runs_table: ``metrics.metrics_table`` output.
+    :param metrics: which metric columns to summarize.
+    :param confidence: coverage of the intervals.
+    :param reps: bootstrap resamples per cell.
+    :param seed: seed of every cell's bootstrap.
+    """
+    rows = []
+    for (group, env_id, schedule), cell in runs_table.groupby(["group", "env_id", "schedule"], sort=True):
+        for name in metrics:
+            values = cell[name].dropna().to_numpy(dtype=float)
+            if values.size == 0:
+                continue
+            low, high = bootstrap_mean_ci(values, confidence, reps, seed)
+            rows.append(
+                {
+                    "group": group,
+                    "metric": name,
+                    "env_id": env_id,
+                    "schedule": schedule,
+                    "mean": float(values.mean()),
+                    "std": float(values.std(ddof=1)) if values.size > 1 else float("nan"),
+                    "ci_low": low,
+                    "ci_high": high,
+                    "n": int(values.size),
+                }
+            )
+    return pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+
+
+def score_matrices(
+    runs_table: pd.DataFrame, metric: str, schedules: Sequence[str]
+) -> tuple[dict[str, np.ndarray], list[str], int]:
+    """Scores per schedule as rliable wants them: arrays of shape (runs, tasks), the same tasks and
+    run count for every schedule.
+
+    Tasks where a schedule has no reading are dropped; every (task, schedule) keeps its first
+    ``n`` runs in order of seed, ``n`` the smallest count over them (runs are not paired: rliable
+    resamples each schedule's runs independently).
+
+    :param runs_table: the runs of one group (``metrics.metrics_table`` rows).
+    :param metric: the metric column.
+    :param schedules: the schedules to include.
+    :returns: the score arrays by schedule, the task order of their columns, and ``n``.
+    """
+    available = runs_table.dropna(subset=[metric])
+    counts = available.groupby(["env_id", "schedule"]).size()
+    tasks = sorted(
+        task for task in available["env_id"].unique() if all((task, schedule) in counts.index for schedule in schedules)
+    )
+    if not tasks:
+        return {}, [], 0
+    n_runs = int(min(counts[(task, schedule)] for task in tasks for schedule in schedules))
+    scores = {}
+    for schedule in schedules:
+        columns = [
+            available[(available["env_id"] == task) & (available["schedule"] == schedule)]
+            .sort_values("seed")[metric]
+            .to_numpy(dtype=float)[:n_runs]
+            for task in tasks
+        ]
+        scores[schedule] = np.stack(columns, axis=1)
+    return scores, tasks, n_runs
+
+
+def minmax_normalize(scores: dict[str, np.ndarray], tasks: Sequence[str]) -> tuple[dict[str, np.ndarray], pd.DataFrame]:
+    """Min-max normalize each task's column by the lowest and highest score of any run of any
+    schedule on it, so every task spans [0, 1]. A task where every run scored the same is set to
+    ``TIED_TASK_SCORE`` for all runs (it carries no ranking information).
+
+    :param scores: arrays (runs, tasks) by schedule, as from ``score_matrices``.
+    :param tasks: the task of each column.
+    :returns: normalized arrays, and the bounds used (``env_id, low, high``).
+    """
+    stacked = np.concatenate(list(scores.values()), axis=0)
+    low, high = stacked.min(axis=0), stacked.max(axis=0)
+    span = high - low
+    normalized = {
+        schedule: np.where(span > 0, (values - low) / np.where(span > 0, span, 1.0), TIED_TASK_SCORE)
+        for schedule, values in scores.items()
+    }
+    bounds = pd.DataFrame({"env_id": list(tasks), "low": low, "high": high})
+    return normalized, bounds
+
+
+def _seeded_interval_estimates(score_dict: dict, func, reps: int, confidence: float, seed: int) -> tuple[dict, dict]:
+    """rliable's ``get_interval_estimates`` with numpy's global generator seeded (rliable draws its
+    resampling indices from it) and restored afterwards."""
+    state = np.random.get_state()
+    try:
+        np.random.seed(seed)
+        return rly.get_interval_estimates(score_dict, func, reps=reps, confidence_interval_size=confidence)
+    finally:
+        np.random.set_state(state)
+
+
+def probability_of_improvement(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
+    """P(X > Y) averaged over tasks: rliable's ``metrics.probability_of_improvement`` (the
+    Mann-Whitney U statistic over ``nx * ny``, ties counted one half) in one numpy expression.
+
+    rliable's version calls scipy's ``mannwhitneyu`` once per task; under a 2,000-resample bootstrap
+    that costs minutes for the paper's six tasks, this costs a second. The two agree exactly
+    (``tests/test_analysis.py``).
+
+    :param scores_x: shape (runs of X, tasks).
+    :param scores_y: shape (runs of Y, tasks), the same tasks.
+    """
+    differences = scores_x[:, None, :] - scores_y[None, :, :]
+    per_task = ((differences > 0) + 0.5 * (differences == 0)).mean(axis=(0, 1))
+    return float(per_task.mean())
+
+
+def interquartile_mean(scores: np.ndarray) -> float:
+    """The IQM over all runs and tasks: rliable's ``metrics.aggregate_iqm`` (scipy's
+    ``trim_mean(scores, 0.25, axis=None)``) without scipy's per-call overhead; equal to it.
+
+    :param scores: shape (runs, tasks).
+    """
+    ordered = np.sort(np.asarray(scores, dtype=float), axis=None)
+    cut = int(0.25 * ordered.size)
+    return float(ordered[cut : ordered.size - cut].mean())
+
+
+BOUND_COLUMNS: tuple[str, ...] = ("group", "metric", "env_id", "low", "high")
+AGGREGATE_COLUMNS: tuple[str, ...] = (
+    "group",
+    "metric",
+    "statistic",
+    "schedule",
+    "versus",
+    "estimate",
+    "ci_low",
+    "ci_high",
+    "n_runs_per_task",
+    "tasks",
+)
+
+
+def aggregate_estimates(
+    runs_table: pd.DataFrame,
+    metric: str,
+    schedules: Sequence[str],
+    baseline: str = BASELINE,
+    reps: int = AGGREGATE_REPS,
+    confidence: float = CONFIDENCE,
+    seed: int = DEFAULT_SEED,
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """IQM of min-max normalized scores per schedule, and probability of improvement of each other
+    schedule over ``baseline``, across the tasks of one group, with rliable's stratified bootstrap.
+
+    :param runs_table: the runs of one group.
+    :param metric: the metric column.
+    :param schedules: the schedules compared (``baseline`` among them for improvement estimates).
+    :param baseline: the schedule the others are compared against.
+    :param reps: bootstrap resamples.
+    :param confidence: coverage of the intervals.
+    :param seed: seed of numpy's global generator for the bootstrap.
+    :returns: rows of ``AGGREGATE_COLUMNS`` (empty when no task has every schedule), and the
+        normalization bounds (``env_id, low, high``).
+    """
+    scores, tasks, n_runs = score_matrices(runs_table, metric, schedules)
+    if not tasks:
+        return pd.DataFrame(columns=list(AGGREGATE_COLUMNS)), pd.DataFrame(columns=list(BOUND_COLUMNS))
+    group = str(runs_table["group"].iloc[0])
+    normalized, bounds = minmax_normalize(scores, tasks)
+    common = {"group": group, "metric": metric, "n_runs_per_task": n_runs, "tasks": ", ".join(tasks)}
+    rows = []
+    iqm_points, iqm_intervals = _seeded_interval_estimates(
+        normalized, lambda x: np.array([interquartile_mean(x)]), reps, confidence, seed
+    )
+    for schedule in schedules:
+        rows.append(
+            {
+                **common,
+                "statistic": "iqm",
+                "schedule": schedule,
+                "versus": "",
+                "estimate": float(iqm_points[schedule][0]),
+                "ci_low": float(iqm_intervals[schedule][0, 0]),
+                "ci_high": float(iqm_intervals[schedule][1, 0]),
+            }
+        )
+    if baseline in schedules:
+        pairs = {
+            f"{schedule},{baseline}": (scores[schedule], scores[baseline])
+            for schedule in schedules
+            if schedule != baseline
+        }
+        if pairs:
+            poi_points, poi_intervals = _seeded_interval_estimates(
+                pairs, probability_of_improvement, reps, confidence, seed
+            )
+            for pair, point in poi_points.items():
+                rows.append(
+                    {
+                        **common,
+                        "statistic": "probability_of_improvement",
+                        "schedule": pair.split(",")[0],
+                        "versus": baseline,
+                        "estimate": float(point),
+                        "ci_low": float(np.ravel(poi_intervals[pair])[0]),
+                        "ci_high": float(np.ravel(poi_intervals[pair])[1]),
+                    }
+                )
+    bounds.insert(0, "metric", metric)
+    bounds.insert(0, "group", group)
+    return pd.DataFrame(rows, columns=list(AGGREGATE_COLUMNS)), bounds
+
+
+DIFFERENCE_COLUMNS: tuple[str, ...] = (
+    "group",
+    "reference",
+    "metric",
+    "env_id",
+    "schedule",
+    "difference",
+    "ci_low",
+    "ci_high",
+    "n",
+    "n_reference",
+    "distinguishable",
+)
+
+
+def group_differences(
+    runs_table: pd.DataFrame,
+    group: str,
+    reference: str,
+    metrics: Sequence[str] = METRIC_NAMES,
+    confidence: float = CONFIDENCE,
+    reps: int = BOOTSTRAP_REPS,
+    seed: int = DEFAULT_SEED,
+) -> pd.DataFrame:
+    """Per metric, task and schedule present in both groups: ``mean(group) - mean(reference)``
+    with a two-sample bootstrap interval; ``distinguishable`` is True when the interval excludes 0
+    (None without an interval).
+
+    :param runs_table: runs of both groups.
+    :param group: the compared group (``suite/engine``), e.g. ``paper-modern/sb3``.
+    :param reference: the reference group, e.g. ``paper/sb3``.
+    :param metrics: metric columns.
+    :param confidence: coverage of the intervals.
+    :param reps: bootstrap resamples.
+    :param seed: seed of every bootstrap.
+    """
+    rows = []
+    ours, theirs = runs_table[runs_table["group"] == group], runs_table[runs_table["group"] == reference]
+    for (env_id, schedule), cell in ours.groupby(["env_id", "schedule"], sort=True):
+        reference_cell = theirs[(theirs["env_id"] == env_id) & (theirs["schedule"] == schedule)]
+        for name in metrics:
+            a, b = cell[name].dropna().to_numpy(dtype=float), reference_cell[name].dropna().to_numpy(dtype=float)
+            if a.size == 0 or b.size == 0:
+                continue
+            low, high = bootstrap_difference_ci(a, b, confidence, reps, seed)
+            rows.append(
+                {
+                    "group": group,
+                    "reference": reference,
+                    "metric": name,
+                    "env_id": env_id,
+                    "schedule": schedule,
+                    "difference": float(a.mean() - b.mean()),
+                    "ci_low": low,
+                    "ci_high": high,
+                    "n": int(a.size),
+                    "n_reference": int(b.size),
+                    "distinguishable": None if np.isnan(low) else bool(low > 0 or high < 0),
+                }
+            )
+    return pd.DataFrame(rows, columns=list(DIFFERENCE_COLUMNS))
+
+
+def columnwise_mean_ci(
+    matrix: np.ndarray,
+    confidence: float = CONFIDENCE,
+    reps: int = AGGREGATE_REPS,
+    seed: int = DEFAULT_SEED,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over rows and a percentile bootstrap interval of it, for every column at once (a
+    learning curve across seeds on a common grid). The interval is NaN for fewer than 2 rows.
+
+    :param matrix: shape (seeds, grid points), no NaN.
+    :param confidence: coverage of the intervals.
+    :param reps: bootstrap resamples.
+    :param seed: seed of the resampling generator.
+    """
+    values = np.asarray(matrix, dtype=float)
+    mean = values.mean(axis=0)
+    if values.shape[0] < 2:
+        return mean, np.full_like(mean, np.nan), np.full_like(mean, np.nan)
+    result = scipy.stats.bootstrap(
+        (values,),
+        np.mean,
+        axis=0,
+        confidence_level=confidence,
+        n_resamples=reps,
+        method="percentile",
+        rng=np.random.default_rng(seed),
+    )
+    return mean, np.asarray(result.confidence_interval.low), np.asarray(result.confidence_interval.high)
