@@ -49,6 +49,13 @@ def _parser() -> argparse.ArgumentParser:
     report.add_argument("runs", type=Path, help="a directory of run directories (or of rl-zoo3 logs)")
     report.add_argument("--out", type=Path, help="where the report goes (default: RUNS/report)")
     report.add_argument("--format", default="md,html,csv,tex", help="comma-separated: md, html, csv, tex")
+    report.add_argument(
+        "--schedule-label",
+        action="append",
+        default=[],
+        metavar="FOLDER=SCHEDULE",
+        help="the schedule of an rl-zoo3 run folder (name or path under RUNS), e.g. CartPole-v1_3=linear; repeatable",
+    )
     return parser
 
 
@@ -140,7 +147,13 @@ def _report(args: argparse.Namespace) -> int:
         raise UsageError(f"{args.runs}: no such directory")
     from clipdecay.analysis.report import build_report
 
-    written = build_report(args.runs, args.out or args.runs / "report", formats)
+    labels = {}
+    for pair in args.schedule_label:
+        folder, sep, schedule = pair.partition("=")
+        if not (sep and folder and schedule):
+            raise UsageError(f"--schedule-label {pair!r}: expected FOLDER=SCHEDULE, e.g. CartPole-v1_3=linear")
+        labels[folder] = schedule
+    written = build_report(args.runs, args.out or args.runs / "report", formats, schedule_labels=labels)
     for kind, path in written.items():
         print(f"{kind:5s} {path}")
     return 0

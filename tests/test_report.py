@@ -1,0 +1,298 @@
+"""clipdecay report: Table 1, verdicts, differences, figures and report.html on hand-made and real runs."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib import image as mpimg
+
+from clipdecay import cli, rundir
+from clipdecay.analysis.report import build_report
+from test_analysis import write_run_dir, write_zoo_run, zoo_returns_in_time_order
+
+# Per task and schedule, the return of every episode of seed k is base + k (so a run's metrics are
+# known exactly); paper-modern adds 10 to every return.
+BASES = {
+    "CartPole-v1": {"constant": 500.0, "linear": 500.0, "exponential": 500.0},
+    "Pendulum-v0": {"constant": -200.0, "linear": -190.0, "exponential": -150.0},
+}
+SEEDS = (0, 1, 2)
+SHIFT = {"paper": 0.0, "paper-modern": 10.0}
+
+
+@pytest.fixture(scope="module")
+def hand_made(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Path]]:
+    root = tmp_path_factory.mktemp("runs")
+    for suite, shift in SHIFT.items():
+        for env_id, schedules in BASES.items():
+            for schedule, base in schedules.items():
+                for seed in SEEDS:
+                    write_run_dir(
+                        root,
+                        env_id,
+                        schedule,
+                        seed,
+                        [base + seed + shift] * 120,
+                        suite=suite,
+                        update_timesteps=[300, 600, 900, 1200],
+                        total_timesteps=1200,
+                        evaluations=[(600, base), (1200, base + 1)],
+                    )
+    write_run_dir(root, "Pendulum-v0", "linear", 7, [0.0] * 5, status=None)  # incomplete
+    write_run_dir(root, "Pendulum-v0", "linear", 8, [0.0] * 5, status="failed")
+    out = root / "report"
+    return root, build_report(root, out)
+
+
+def test_report_writes_every_format(hand_made) -> None:
+    _, written = hand_made
+    for kind in (
+        "md",
+        "html",
+        "csv",
+        "tex",
+        "runs_csv",
+        "verdicts_csv",
+        "aggregates_csv",
+        "differences_csv",
+        "excluded_csv",
+    ):
+        assert written[kind].is_file() and written[kind].stat().st_size > 0, kind
+    assert written["md"].name == "table.md" and written["html"].name == "report.html"
+    for group in ("paper_sb3", "paper-modern_sb3"):
+        for name in ("learning_curves", "clipping", "iqm", "improvement"):
+            for extension in ("png", "svg"):
+                assert (written["figures"] / f"{group}_{name}.{extension}").stat().st_size > 1000
+
+
+def test_table1_cells_hold_mean_interval_n_and_the_papers_value(hand_made) -> None:
+    _, written = hand_made
+    cells = pd.read_csv(written["csv"]).set_index(["group", "metric", "schedule", "env_id"])
+    cell = cells.loc[("paper/sb3", "last100", "exponential", "Pendulum-v0")]
+    assert cell["mean"] == pytest.approx(-149.0) and cell["n"] == 3  # seeds give -150, -149, -148
+    assert cell["ci_low"] == pytest.approx(-150.0) and cell["ci_high"] == pytest.approx(-148.0)
+    assert cell["paper_value"] == -170.76 and bool(cell["best"]) and bool(cell["paper_best"])
+    modern = cells.loc[("paper-modern/sb3", "mean_all", "constant", "Pendulum-v0")]
+    assert modern["mean"] == pytest.approx(-189.0) and modern["paper_value"] == -629.01
+    assert cells.loc[("paper/sb3", "eval_last", "linear", "Pendulum-v0"), "mean"] == pytest.approx(-189.0)
+    # every CartPole schedule ties at the maximum: all bold, as in the paper
+    assert cells.xs(("paper/sb3", "last100"), level=("group", "metric")).xs("CartPole-v1", level="env_id")["best"].all()
+    markdown = written["md"].read_text()
+    assert "**-149.0** [-150.0, -148.0] n=3 · paper **-170.76**" in markdown
+    assert r"\textbf{-149.0}" in written["tex"].read_text()
+
+
+def test_verdicts_follow_the_intervals(hand_made) -> None:
+    _, written = hand_made
+    verdicts = pd.read_csv(written["verdicts_csv"])
+    paper = verdicts[verdicts["group"] == "paper/sb3"].set_index(["claim", "env_id", "metric"])["verdict"]
+    assert paper[("exponential-best-last100-pendulum", "Pendulum-v0", "last100")] == "supported"
+    assert paper[("all-equal-500-last100-cartpole", "CartPole-v1", "last100")] == "supported"
+    # linear is not best on Pendulum: exponential's interval lies above it, under every reading
+    for reading in ("mean_all", "curve_mean", "eval_mean"):
+        assert paper[("linear-best-all-training-classic", "Pendulum-v0", reading)] == "contradicted"
+    # on CartPole the three schedules overlap (500 + seed for all): not distinguishable
+    assert paper[("linear-best-all-training-classic", "CartPole-v1", "mean_all")] == "not distinguishable"
+    modern = verdicts[verdicts["group"] == "paper-modern/sb3"].set_index(["claim", "env_id", "metric"])["verdict"]
+    assert modern[("all-equal-500-last100-cartpole", "CartPole-v1", "last100")] == "contradicted"  # 510, not 500
+
+
+def test_differences_between_suites_per_task_and_schedule(hand_made) -> None:
+    _, written = hand_made
+    differences = pd.read_csv(written["differences_csv"])
+    assert set(differences["group"]) == {"paper-modern/sb3"} and set(differences["reference"]) == {"paper/sb3"}
+    training = differences[differences["metric"].isin(["mean_all", "curve_mean", "last100"])]
+    assert len(training) == 3 * 2 * 3  # readings x tasks x schedules
+    np.testing.assert_allclose(training["difference"], 10.0)
+    assert (training["ci_low"] <= 10.0).all() and (training["ci_high"] >= 10.0).all()
+    evaluations = differences[differences["metric"] == "eval_mean"]
+    np.testing.assert_allclose(evaluations["difference"], 0.0)  # evaluations are the same in both suites
+    assert not evaluations["distinguishable"].any()
+
+
+def test_excluded_runs_are_listed_with_their_reason(hand_made) -> None:
+    root, written = hand_made
+    excluded = pd.read_csv(written["excluded_csv"]).set_index("path")
+    assert excluded.loc["paper/sb3/Pendulum-v0/linear/seed_7", "status"] == "incomplete"
+    assert excluded.loc["paper/sb3/Pendulum-v0/linear/seed_8", "status"] == "failed"
+    runs = pd.read_csv(written["runs_csv"])
+    assert len(runs) == 2 * 2 * 3 * len(SEEDS) and 7 not in set(runs["seed"]) and 8 not in set(runs["seed"])
+    page = written["html"].read_text()
+    assert "seed_7" in page and "no result.json" in page and "RuntimeError: boom" in page
+    assert "python 3.11, stable_baselines3 2.9.2" in page  # versions in the inventory
+
+
+def test_report_html_is_self_contained(hand_made) -> None:
+    _, written = hand_made
+    page = written["html"].read_text()
+    assert page.count("data:image/png;base64,") == 8
+    assert 'src="figures/' not in page and "http://" not in page and "https://" not in page
+
+
+def test_report_is_reproducible(hand_made, tmp_path: Path) -> None:
+    root, written = hand_made
+    again = build_report(root, tmp_path / "again", formats=["csv"])
+    for kind in ("csv", "aggregates_csv", "differences_csv"):
+        assert again[kind].read_text() == written[kind].read_text(), kind
+
+
+# --- bad input ------------------------------------------------------------------------------------
+
+
+def test_build_report_refuses_a_folder_without_runs(tmp_path: Path) -> None:
+    write_run_dir(tmp_path, "CartPole-v1", "linear", 0, [1.0], status=None)
+    with pytest.raises(ValueError, match=r"no readable runs \(1 excluded: .*incomplete"):
+        build_report(tmp_path, tmp_path / "report")
+
+
+def test_build_report_refuses_an_unknown_format(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="unknown report format 'pdf'; choose from md, html, csv, tex"):
+        build_report(tmp_path, tmp_path / "report", formats=["md", "pdf"])
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [(["--format", "md,pdf"], "unknown report format 'pdf'"), ([], "no readable runs")],
+)
+def test_cli_report_bad_input_is_a_one_line_error(tmp_path: Path, capsys, arguments, message) -> None:
+    assert cli.main(["report", str(tmp_path), *arguments]) == 2
+    error = capsys.readouterr().err.strip()
+    assert message in error and len(error.splitlines()) == 1
+
+
+# --- zoo logs through the CLI ------------------------------------------------------------------------
+
+
+def test_cli_report_on_a_zoo_folder_matches_pandas_on_its_monitor_files(tmp_path: Path) -> None:
+    logs = tmp_path / "logs" / "ppo"
+    rng = np.random.default_rng(0)
+    folders = []
+    for run_id, clip_range in ((1, "0.2"), (2, "0.2"), (3, "lin_0.2"), (4, "lin_0.2")):
+        monitors = []
+        for rank in range(2):  # two env ranks, started 0.3 s apart, 150 episodes each
+            times = np.cumsum(rng.uniform(0.01, 0.1, 150))
+            monitors.append(
+                (
+                    1000.0 + 0.3 * rank,
+                    [(float(r), 20, float(t)) for r, t in zip(rng.normal(100, 30, 150), times, strict=True)],
+                )
+            )
+        folders.append(
+            write_zoo_run(
+                logs, "CartPole-v1", run_id, monitors, clip_range=clip_range, evaluations=rng.normal(100, 5, (3, 5))
+            )
+        )
+    out = tmp_path / "report"
+    assert cli.main(["report", str(tmp_path / "logs"), "--out", str(out)]) == 0
+    runs = pd.read_csv(out / "runs.csv").set_index("seed")
+    for run_id, folder in enumerate(folders, start=1):
+        direct = zoo_returns_in_time_order(folder)
+        assert runs.loc[run_id, "mean_all"] == pytest.approx(direct.mean())
+        assert runs.loc[run_id, "last100"] == pytest.approx(direct[-100:].mean())
+        assert runs.loc[run_id, "episodes"] == 300
+    assert runs["schedule"].to_dict() == {1: "constant", 2: "constant", 3: "linear", 4: "linear"}
+    assert set(runs["group"]) == {"zoo/rl-zoo3"}
+    page = (out / "report.html").read_text()
+    assert "no clip-fraction or clip-range curve" in page
+    assert not (out / "figures" / "zoo_rl-zoo3_clipping.png").exists()
+
+
+def test_cli_schedule_label_names_a_zoo_run(tmp_path: Path, capsys) -> None:
+    logs = tmp_path / "logs" / "ppo"
+    rng = np.random.default_rng(1)
+    for run_id in (1, 2):  # no clip_range in the config, no schedule in the folder name
+        monitors = [(1000.0, [(float(r), 20, 0.05 * (k + 1)) for k, r in enumerate(rng.normal(50, 5, 120))])]
+        write_zoo_run(logs, "CartPole-v1", run_id, monitors, clip_range=None)
+    out = tmp_path / "report"
+    arguments = ["report", str(tmp_path / "logs"), "--out", str(out), "--format", "csv"]
+    assert cli.main([*arguments, "--schedule-label", "CartPole-v1_2=exponential"]) == 0
+    runs = pd.read_csv(out / "runs.csv").set_index("seed")
+    assert runs.loc[2, "schedule"] == "exponential" and runs.loc[1, "schedule"] != "exponential"
+    capsys.readouterr()
+    assert cli.main([*arguments, "--schedule-label", "CartPole-v1_2"]) == 2
+    assert "expected FOLDER=SCHEDULE" in capsys.readouterr().err
+
+
+# --- report.html in a browser --------------------------------------------------------------------------
+
+
+def _chromium() -> str | None:
+    return next(
+        (shutil.which(name) for name in ("chromium", "chromium-browser", "google-chrome") if shutil.which(name)), None
+    )
+
+
+def _headless(browser: str, profile: Path, *arguments: str) -> subprocess.CompletedProcess:
+    flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={profile}",
+    ]
+    return subprocess.run([browser, *flags, *arguments], capture_output=True, text=True, timeout=120, check=False)
+
+
+@pytest.mark.skipif(
+    _chromium() is None, reason="no chromium / google-chrome on PATH: report.html not opened in a browser"
+)
+def test_report_html_renders_in_headless_chromium(hand_made, tmp_path: Path) -> None:
+    _, written = hand_made
+    browser, url = _chromium(), written["html"].resolve().as_uri()
+    shot = tmp_path / "shot.png"
+    _headless(browser, tmp_path / "profile-1", f"--screenshot={shot}", "--window-size=1280,2000", url)
+    pixels = mpimg.imread(shot)[..., :3]
+    assert pixels.shape[:2] == (2000, 1280)
+    assert pixels.std() > 0.05  # not blank, not one color
+    assert (pixels.min(axis=2) < 0.5).mean() > 0.01  # some dark ink: text and lines
+    dom = _headless(browser, tmp_path / "profile-2", "--dump-dom", url).stdout
+    assert '<table class="table1">' in dom and "paper <b>-170.76</b>" in dom
+    assert dom.count("<img") == 8
+
+
+# --- a small real run ------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_report_on_a_small_real_run(tmp_path: Path) -> None:
+    runs = tmp_path / "runs"
+    for schedule in ("constant", "linear"):
+        assert (
+            cli.main(
+                [
+                    "train",
+                    "--env",
+                    "CartPole-v1",
+                    "--schedule",
+                    schedule,
+                    "--seed",
+                    "0",
+                    "--suite",
+                    "quick",
+                    "--timesteps",
+                    "2048",
+                    "--out",
+                    str(runs),
+                    "--quiet",
+                ]
+            )
+            == 0
+        )
+    assert cli.main(["report", str(runs), "--out", str(tmp_path / "report")]) == 0
+    table = pd.read_csv(tmp_path / "report" / "runs.csv").set_index("schedule")
+    for schedule in ("constant", "linear"):
+        result = rundir.read_result(runs / "quick" / "sb3" / "CartPole-v1" / schedule / "seed_0")
+        assert table.loc[schedule, "last100"] == pytest.approx(result["last100"])
+        assert table.loc[schedule, "mean_all"] == pytest.approx(result["mean_all"])
+        assert table.loc[schedule, "episodes"] == result["episodes"]
+    assert (tmp_path / "report" / "figures" / "quick_sb3_clipping.png").stat().st_size > 1000
+    assert '<table class="table1">' in (tmp_path / "report" / "report.html").read_text()
