@@ -9,7 +9,7 @@ Both sides train the same RunSpec with the same PPO hyperparameters on one torch
 Evaluation is off on both sides (it is work the user asks for, not overhead). The two alternate
 (plain, engine, plain, engine, ...) so that drift of the machine hits both; the medians are compared.
 
-    .venv/bin/python benchmarks/sb3_overhead.py                      # CartPole-v1, 50k steps, 3 pairs
+    .venv/bin/python benchmarks/sb3_overhead.py                      # CartPole-v1, 100k steps, 5 pairs (about 5 minutes)
     .venv/bin/python benchmarks/sb3_overhead.py --env Acrobot-v1 --timesteps 100000
 """
 
@@ -49,8 +49,8 @@ def engine_seconds(spec: RunSpec) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="CartPole-v1", help="a task of the paper suite")
-    parser.add_argument("--timesteps", type=int, default=50_000)
-    parser.add_argument("--repeats", type=int, default=3, help="pairs of runs (plain, engine)")
+    parser.add_argument("--timesteps", type=int, default=100_000)
+    parser.add_argument("--repeats", type=int, default=5, help="pairs of runs (plain, engine)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     check_env_id(args.env)
