@@ -8,7 +8,7 @@ paper (ties: all of them), and so is the paper's best.
 from __future__ import annotations
 
 import html
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from importlib import resources
 
 import numpy as np
@@ -123,11 +123,31 @@ def _paper_text(cell: pd.Series) -> str:
     return "—" if pd.isna(cell["paper_value"]) else f"{cell['paper_value']:.2f}"
 
 
-def _grid(cells: pd.DataFrame) -> tuple[list[str], list[tuple[str, str]], dict[tuple[str, str, str], pd.Series]]:
+def _rendered_rows(
+    cells: pd.DataFrame, render_cell: Callable[[str, str, str, pd.Series], str], empty: str
+) -> tuple[list[str], list[tuple[str, str, list[str]]]]:
+    """The tasks, and per Table 1 row its reading label, schedule and one rendered entry per task.
+
+    :param cells: ``table1_cells`` rows of one group.
+    :param render_cell: ``(our mean, its interval and n, the paper's value, cell) -> entry``, the
+        three texts plain; the format adds its markup (bold where ``cell["best"]`` or
+        ``cell["paper_best"]``) and escaping.
+    :param empty: the entry of a task without a cell in that row.
+    """
     tasks = task_order(cells["env_id"].unique())
-    rows = list(dict.fromkeys(zip(cells["metric"], cells["schedule"], strict=True)))
     lookup = {(c["metric"], c["schedule"], c["env_id"]): c for _, c in cells.iterrows()}
-    return tasks, rows, lookup
+    rows = []
+    for name, schedule in dict.fromkeys(zip(cells["metric"], cells["schedule"], strict=True)):
+        entries = []
+        for task in tasks:
+            cell = lookup.get((name, schedule, task))
+            if cell is None:
+                entries.append(empty)
+                continue
+            mean = f"{cell['mean']:.1f}"
+            entries.append(render_cell(mean, _ours_text(cell)[len(mean) :], _paper_text(cell), cell))
+        rows.append((metric(name).label, schedule, entries))
+    return tasks, rows
 
 
 def table1_markdown(cells: pd.DataFrame) -> str:
@@ -135,20 +155,15 @@ def table1_markdown(cells: pd.DataFrame) -> str:
 
     :param cells: ``table1_cells`` rows of one group.
     """
-    tasks, rows, lookup = _grid(cells)
+
+    def render(mean: str, rest: str, paper: str, cell: pd.Series) -> str:
+        mean = f"**{mean}**" if cell["best"] else mean
+        paper = f"**{paper}**" if cell["paper_best"] else paper
+        return f"{mean}{rest} · paper {paper}"
+
+    tasks, rows = _rendered_rows(cells, render, "")
     lines = ["| reading | schedule | " + " | ".join(tasks) + " |", "|---|---|" + "---|" * len(tasks)]
-    for name, schedule in rows:
-        entries = []
-        for task in tasks:
-            cell = lookup.get((name, schedule, task))
-            if cell is None:
-                entries.append("")
-                continue
-            ours, paper = _ours_text(cell), _paper_text(cell)
-            ours = ours.replace(f"{cell['mean']:.1f}", f"**{cell['mean']:.1f}**", 1) if cell["best"] else ours
-            paper = f"**{paper}**" if cell["paper_best"] else paper
-            entries.append(f"{ours} · paper {paper}")
-        lines.append(f"| {metric(name).label} | {schedule} | " + " | ".join(entries) + " |")
+    lines += [f"| {label} | {schedule} | " + " | ".join(entries) + " |" for label, schedule, entries in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -175,7 +190,14 @@ def table1_latex(cells: pd.DataFrame, caption: str) -> str:
     :param cells: ``table1_cells`` rows of one group.
     :param caption: the table caption (escaped here).
     """
-    tasks, rows, lookup = _grid(cells)
+
+    def render(mean: str, rest: str, paper: str, cell: pd.Series) -> str:
+        mean = rf"\textbf{{{mean}}}" if cell["best"] else mean
+        paper = paper.replace("—", "--")
+        paper = rf"\textbf{{{paper}}}" if cell["paper_best"] else paper
+        return rf"\shortstack{{{mean}{_tex(rest)}\\ paper {paper}}}"
+
+    tasks, rows = _rendered_rows(cells, render, "")
     lines = [
         r"\begin{table*}[!tb]",
         r"\centering",
@@ -185,20 +207,10 @@ def table1_latex(cells: pd.DataFrame, caption: str) -> str:
         r"\textbf{Reading} & \textbf{Schedule} & " + " & ".join(rf"\textbf{{{_tex(t)}}}" for t in tasks) + r" \\",
         r"\hline",
     ]
-    for name, schedule in rows:
-        entries = []
-        for task in tasks:
-            cell = lookup.get((name, schedule, task))
-            if cell is None:
-                entries.append("")
-                continue
-            mean = f"{cell['mean']:.1f}"
-            mean = rf"\textbf{{{mean}}}" if cell["best"] else mean
-            rest = _ours_text(cell)[len(f"{cell['mean']:.1f}") :]
-            paper = _paper_text(cell).replace("—", "--")
-            paper = rf"\textbf{{{paper}}}" if cell["paper_best"] else paper
-            entries.append(rf"\shortstack{{{mean}{_tex(rest)}\\ paper {paper}}}")
-        lines.append(f"{_tex(metric(name).label)} & {_tex(schedule)} & " + " & ".join(entries) + r" \\ \hline")
+    lines += [
+        f"{_tex(label)} & {_tex(schedule)} & " + " & ".join(entries) + r" \\ \hline"
+        for label, schedule, entries in rows
+    ]
     lines += [r"\end{tabular}", r"\end{table*}"]
     return "\n".join(lines) + "\n"
 
@@ -208,25 +220,18 @@ def table1_html(cells: pd.DataFrame) -> str:
 
     :param cells: ``table1_cells`` rows of one group.
     """
-    tasks, rows, lookup = _grid(cells)
+
+    def render(mean: str, rest: str, paper: str, cell: pd.Series) -> str:
+        mean = f"<b>{mean}</b>" if cell["best"] else mean
+        paper = f"<b>{html.escape(paper)}</b>" if cell["paper_best"] else html.escape(paper)
+        return f'<td>{mean}{html.escape(rest)}<br><span class="paper">paper {paper}</span></td>'
+
+    tasks, rows = _rendered_rows(cells, render, "<td></td>")
     head = "".join(f"<th>{html.escape(t)}</th>" for t in tasks)
-    body = []
-    for name, schedule in rows:
-        entries = []
-        for task in tasks:
-            cell = lookup.get((name, schedule, task))
-            if cell is None:
-                entries.append("<td></td>")
-                continue
-            mean = f"{cell['mean']:.1f}"
-            mean = f"<b>{mean}</b>" if cell["best"] else mean
-            rest = html.escape(_ours_text(cell)[len(f"{cell['mean']:.1f}") :])
-            paper = html.escape(_paper_text(cell))
-            paper = f"<b>{paper}</b>" if cell["paper_best"] else paper
-            entries.append(f'<td>{mean}{rest}<br><span class="paper">paper {paper}</span></td>')
-        body.append(
-            f"<tr><th>{html.escape(metric(name).label)}</th><th>{html.escape(schedule)}</th>{''.join(entries)}</tr>"
-        )
+    body = [
+        f"<tr><th>{html.escape(label)}</th><th>{html.escape(schedule)}</th>{''.join(entries)}</tr>"
+        for label, schedule, entries in rows
+    ]
     return (
         f'<table class="table1"><thead><tr><th>reading</th><th>schedule</th>{head}</tr></thead>'
         f"<tbody>{''.join(body)}</tbody></table>"
