@@ -7,6 +7,7 @@ A run that fails while training exits with 1 (its ``result.json`` holds the trac
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -86,8 +87,9 @@ def _train(args: argparse.Namespace) -> int:
         return 0
 
     bar = None if args.quiet else _progress_bar(spec.total_timesteps, f"{spec.env_id} {spec.schedule} seed {spec.seed}")
+    progress = None if bar is None else functools.partial(_show_update, bar)
     try:
-        engine_train(spec, run_dir, progress=bar.update_from if bar else None, tensorboard_log=args.tensorboard)
+        engine_train(spec, run_dir, progress=progress, tensorboard_log=args.tensorboard)
     except Exception as err:
         print(
             f"clipdecay: run failed: {type(err).__name__}: {err} (traceback in {run_dir / rundir.RESULT_FILE})",
@@ -110,17 +112,16 @@ def _fmt(value: float | None) -> str:
 
 
 def _progress_bar(total: int, label: str) -> Any:
-    """A tqdm bar over env steps whose postfix shows fps and the mean of the last 100 episodes."""
+    """A tqdm bar over env steps (its ETA comes from tqdm)."""
     from tqdm import tqdm
 
-    bar = tqdm(total=total, desc=label, unit="step", unit_scale=True, dynamic_ncols=True)
+    return tqdm(total=total, desc=label, unit="step", unit_scale=True, dynamic_ncols=True)
 
-    def update_from(row: dict[str, Any]) -> None:
-        bar.update(min(row["timestep"], total) - bar.n)
-        bar.set_postfix(fps=row["fps"], last100=_fmt(row["last100"]), clip=f"{row['clip_range']:.3f}", refresh=False)
 
-    bar.update_from = update_from
-    return bar
+def _show_update(bar: Any, row: dict[str, Any]) -> None:
+    """The engine's progress callback: advance ``bar`` to the update's step, show fps, last100, clip."""
+    bar.update(min(row["timestep"], bar.total) - bar.n)
+    bar.set_postfix(fps=row["fps"], last100=_fmt(row["last100"]), clip=f"{row['clip_range']:.3f}", refresh=False)
 
 
 def _list(args: argparse.Namespace) -> int:

@@ -24,7 +24,7 @@ Every error names the file and the field (``paper.yaml: tasks.CartPole-v1.n_step
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -321,9 +321,6 @@ class Suite:
             for schedule in (schedules or self.schedules)
             for seed in seed_list
         ]
-
-    def __iter__(self) -> Iterator[RunSpec]:
-        return iter(self.expand())
 
     def __repr__(self) -> str:
         return f"Suite({self.name!r}: {len(self.tasks)} tasks x {len(self.schedules)} schedules x {self.seeds} seeds)"
