@@ -1,4 +1,9 @@
-"""Engines: ``train(spec, run_dir, progress=None)`` writes the run directory (docs/design.md)."""
+"""Engines: ``train(spec, run_dir, progress=None)`` writes the run directory (docs/design.md).
+
+An engine may also offer ``train_group(specs, run_dirs, progress=None)``: a group of specs that differ
+only in seed and schedule, trained as one program, one run directory per member. The runner uses it
+when it exists (``get_train_group``) and otherwise calls ``train`` once per spec.
+"""
 
 from __future__ import annotations
 
@@ -6,11 +11,20 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
-ENGINE_MODULES = {"sb3": "clipdecay.engines.sb3"}
+ENGINE_MODULES = {"sb3": "clipdecay.engines.sb3", "jax": "clipdecay.engines.jax"}
+
+
+def _engine_module(engine: str) -> Any:
+    if engine not in ENGINE_MODULES:
+        raise ValueError(f"unknown engine {engine!r}; known engines: {sorted(ENGINE_MODULES)}")
+    return importlib.import_module(ENGINE_MODULES[engine])
 
 
 def get_train(engine: str) -> Callable[..., Any]:
     """The ``train`` function of ``engine`` (imported on demand: an engine's libraries are heavy)."""
-    if engine not in ENGINE_MODULES:
-        raise ValueError(f"unknown engine {engine!r}; known engines: {sorted(ENGINE_MODULES)}")
-    return importlib.import_module(ENGINE_MODULES[engine]).train
+    return _engine_module(engine).train
+
+
+def get_train_group(engine: str) -> Callable[..., Any] | None:
+    """The ``train_group`` function of ``engine``, or None when it trains one spec at a time."""
+    return getattr(_engine_module(engine), "train_group", None)
