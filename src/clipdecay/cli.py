@@ -1,4 +1,4 @@
-"""``clipdecay``: train one run, list a suite's grid, write the report.
+"""``clipdecay``: train one run, run a suite's grid, list it, write the report.
 
 Every input is checked before any training starts; a bad one is a one-line error and exit code 2.
 A run that fails while training exits with 1 (its ``result.json`` holds the traceback).
@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from clipdecay import rundir
+from clipdecay import rundir, runner
 from clipdecay.spec import SpecError, load_suite, packaged_suites, parse_overrides
 
 DEFAULT_OUT = Path("runs")
@@ -40,6 +40,28 @@ def _parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--tensorboard", type=Path, metavar="DIR", help="also write SB3's TensorBoard logs here")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    run = commands.add_parser(
+        "run", help="run a suite's grid (envs x schedules x seeds) on local cores or a Ray cluster; resumable"
+    )
+    run.add_argument("suite", help="a packaged suite's name or a suite file")
+    run.add_argument("--envs", nargs="+", metavar="ENV", help="tasks of the suite to run (default: all)")
+    run.add_argument("--schedules", nargs="+", metavar="NAME", help="schedules of the suite (default: all)")
+    seeds = run.add_mutually_exclusive_group()
+    seeds.add_argument("--seeds", type=int, metavar="N", help="seeds 0..N-1 (default: the suite's)")
+    seeds.add_argument("--seed-list", type=int, nargs="+", metavar="SEED", help="exactly these seeds")
+    run.add_argument("--workers", type=int, help="runs at a time (default: one per core)")
+    run.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output root (default: runs)")
+    run.add_argument("--engine", help="training engine (default: the suite's)")
+    run.add_argument("--executor", choices=runner.EXECUTORS, default="local", help="local processes or Ray")
+    run.add_argument("--ray-address", help="join this Ray cluster (auto: the one `ray start` made here)")
+    run.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field; repeatable"
+    )
+    run.add_argument(
+        "--gym-packages", nargs="+", default=[], metavar="MODULE", help="modules that register extra Gymnasium ids"
+    )
+    run.add_argument("--quiet", action="store_true", help="no progress bar (one line per finished run still)")
 
     listing = commands.add_parser("list", help="the packaged suites, or the runs of one suite and their status")
     listing.add_argument("suite", nargs="?", help="a packaged suite's name or a suite file")
@@ -124,6 +146,52 @@ def _show_update(bar: Any, row: dict[str, Any]) -> None:
     bar.set_postfix(fps=row["fps"], last100=_fmt(row["last100"]), clip=f"{row['clip_range']:.3f}", refresh=False)
 
 
+def _run(args: argparse.Namespace) -> int:
+    if args.workers is not None and args.workers <= 0:
+        raise UsageError(f"--workers: expected a positive number of processes, got {args.workers}")
+    if args.seeds is not None and args.seeds <= 0:
+        raise UsageError(f"--seeds: expected a positive number of seeds, got {args.seeds}")
+    if args.ray_address is not None and args.executor != "ray":
+        raise UsageError("--ray-address needs --executor ray")
+    if args.executor == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise UsageError("--executor ray needs Ray: pip install 'clipdecay[ray]'") from None
+    try:
+        runner.import_gym_packages(args.gym_packages)
+    except ImportError as err:
+        raise UsageError(f"--gym-packages: {err}") from None
+    suite = load_suite(args.suite)
+    seeds = args.seed_list if args.seed_list is not None else (range(args.seeds) if args.seeds else None)
+    specs = suite.expand(args.envs, args.schedules, seeds, parse_overrides(args.set), args.engine)
+    _check_engines_import({spec.engine for spec in specs})
+    summary = runner.run_grid(
+        specs,
+        args.out,
+        executor=args.executor,
+        workers=args.workers,
+        ray_address=args.ray_address,
+        gym_packages=args.gym_packages,
+        quiet=args.quiet,
+    )
+    print(summary.describe())
+    return summary.exit_code
+
+
+def _check_engines_import(engines: set[str]) -> None:
+    """Import each engine now, so a missing extra is a usage error before any work starts."""
+    from clipdecay.engines import get_train
+
+    for engine in sorted(engines):
+        try:
+            get_train(engine)
+        except ImportError as err:
+            raise UsageError(
+                f"engine {engine!r} cannot be imported ({err}): pip install 'clipdecay[{engine}]'"
+            ) from None
+
+
 def _list(args: argparse.Namespace) -> int:
     if args.suite is None:
         for name in packaged_suites():
@@ -162,7 +230,7 @@ def _report(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    command = {"train": _train, "list": _list, "report": _report}[args.command]
+    command = {"train": _train, "run": _run, "list": _list, "report": _report}[args.command]
     try:
         return command(args)
     except (UsageError, SpecError, rundir.RunDirMismatch, ValueError) as err:

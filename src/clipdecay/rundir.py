@@ -130,12 +130,11 @@ def is_done(run_dir: Path) -> bool:
     return result is not None and result.get("status") == "done"
 
 
-def prepare(run_dir: Path, spec: Mapping[str, Any]) -> bool:
-    """Get ``run_dir`` ready for ``spec``; return True when the run is already done there.
+def status(run_dir: Path, spec: Mapping[str, Any]) -> str:
+    """``done``, ``failed``, ``incomplete`` or ``pending`` (no directory) for ``spec`` at ``run_dir``.
 
     A stored ``spec.json`` that differs from ``spec`` raises ``RunDirMismatch`` naming the fields:
-    a different experiment is never skipped or overwritten silently. An incomplete or failed run of
-    the same spec is removed, to be redone from scratch.
+    a different experiment is never skipped or overwritten silently. Nothing is changed on disk.
     """
     run_dir = Path(run_dir)
     if (run_dir / SPEC_FILE).exists():
@@ -145,8 +144,21 @@ def prepare(run_dir: Path, spec: Mapping[str, Any]) -> bool:
                 f"{run_dir} holds a run of another spec ({'; '.join(differences)}). "
                 "Use another --out, or delete that directory to replace it."
             )
-        if is_done(run_dir):
-            return True
+    result = read_result(run_dir)
+    if result is not None:
+        return "done" if result.get("status") == "done" else "failed"
+    return "incomplete" if run_dir.exists() else "pending"
+
+
+def prepare(run_dir: Path, spec: Mapping[str, Any]) -> bool:
+    """Get ``run_dir`` ready for ``spec``; return True when the run is already done there.
+
+    Raises ``RunDirMismatch`` as ``status`` does. An incomplete or failed run of the same spec is
+    removed, to be redone from scratch.
+    """
+    run_dir = Path(run_dir)
+    if status(run_dir, spec) == "done":
+        return True
     if run_dir.exists():
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True)

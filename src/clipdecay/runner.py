@@ -1,0 +1,491 @@
+"""Run a grid of RunSpecs on local worker processes or on a Ray cluster: resumable, failure-isolated.
+
+``run_grid(specs, out)`` is what ``clipdecay run`` calls:
+
+1. **Plan.** Every run directory is checked before any work starts (``rundir.status``): a directory
+   that holds another spec is an error naming the fields; done runs are skipped; failed and
+   incomplete ones are redone from scratch. Runs become *jobs*: one spec each, or, for an engine
+   with ``train_group`` (the JAX engine), one job per group of specs that differ only in seed and
+   schedule, trained as one program.
+2. **Execute.** ``local``: one fresh worker process per job (forked from a fork server that has
+   imported torch and SB3, never from a process that trained), at most ``workers`` at a time. A process per job isolates
+   everything: a run that raises writes ``status: failed`` with its traceback; a process that dies
+   (segfault, ``kill -9``, out of memory) is recorded as failed by the driver with its exit signal.
+   Neither stops the grid. ``ray``: one Ray task per job with a CPU request, trained in a temporary
+   directory on whichever node runs it; the task returns the files, and the driver writes them into
+   ``out``, ``result.json`` last, so ``out`` need not be shared storage. Ray retries a task whose
+   worker or node dies (``max_retries``); a run that raises is not retried (it would fail again).
+3. **Report.** A progress bar over the grid's env steps (runs done of total, failures, steps/s and
+   ETA from tqdm), one line per finished run with its headline metric, and a ``GridSummary``.
+
+Ctrl-C (or SIGTERM) stops the grid: finished runs stay, interrupted ones are left without
+``result.json`` and are redone by the next ``run``. Nothing is ever written into a finished run.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import multiprocessing
+import multiprocessing.connection
+import signal
+import tempfile
+import threading
+import time
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from clipdecay import rundir
+from clipdecay.engines import get_train, get_train_group
+from clipdecay.spec import RunSpec
+
+EXECUTORS = ("local", "ray")
+RAY_MAX_RETRIES = 3
+"""Ray re-runs a task whose worker process or node died this many times before it counts as failed."""
+
+GROUP_VARYING_FIELDS = ("seed", "schedule", "clip_range")
+"""The fields in which the members of one ``train_group`` job may differ."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One unit of work: a single spec, or a group an engine trains as one program.
+
+    :param specs: the runs of the job (one, or the members of a group).
+    :param run_dirs: their run directories, in the same order.
+    """
+
+    specs: tuple[RunSpec, ...]
+    run_dirs: tuple[Path, ...]
+
+    @property
+    def label(self) -> str:
+        first = self.specs[0]
+        if len(self.specs) == 1:
+            return f"{first.env_id} {first.schedule} seed {first.seed}"
+        return f"{first.env_id} group of {len(self.specs)} ({first.engine})"
+
+    @property
+    def timesteps(self) -> int:
+        """The env-step budget of all its runs together."""
+        return sum(spec.total_timesteps for spec in self.specs)
+
+
+@dataclass
+class GridSummary:
+    """What a grid did. ``failed`` maps run directories to the first line of their error."""
+
+    done: list[Path] = field(default_factory=list)
+    failed: dict[Path, str] = field(default_factory=dict)
+    skipped: list[Path] = field(default_factory=list)
+    interrupted: list[Path] = field(default_factory=list)
+
+    @property
+    def exit_code(self) -> int:
+        """0 when every run is done, 130 after an interrupt, 1 when any run failed."""
+        if self.interrupted:
+            return 130
+        return 1 if self.failed else 0
+
+    def describe(self) -> str:
+        total = len(self.done) + len(self.failed) + len(self.skipped) + len(self.interrupted)
+        lines = [
+            f"grid: {total} runs: {len(self.done)} done, {len(self.failed)} failed, "
+            f"{len(self.skipped)} skipped (already done)"
+            + (f", {len(self.interrupted)} interrupted (rerun to finish them)" if self.interrupted else "")
+        ]
+        for run_dir, error in self.failed.items():
+            lines.append(f"  failed: {run_dir}: {error} (traceback in {run_dir / rundir.RESULT_FILE})")
+        return "\n".join(lines)
+
+
+# --- plan -----------------------------------------------------------------------------------------
+
+
+def plan(specs: Sequence[RunSpec], out: Path) -> tuple[list[Job], list[Path]]:
+    """The jobs still to run and the run directories already done, checked before any work.
+
+    Raises ``rundir.RunDirMismatch`` listing every directory that holds another spec.
+    """
+    out = Path(out)
+    pending: list[RunSpec] = []
+    skipped: list[Path] = []
+    mismatches: list[str] = []
+    for spec in specs:
+        try:
+            state = rundir.status(spec.run_dir(out), spec.to_json())
+        except rundir.RunDirMismatch as err:
+            mismatches.append(str(err))
+            continue
+        if state == "done":
+            skipped.append(spec.run_dir(out))
+        else:
+            pending.append(spec)
+    if mismatches:
+        raise rundir.RunDirMismatch("\n".join(mismatches))
+    return _jobs(pending, out), skipped
+
+
+def _jobs(specs: Sequence[RunSpec], out: Path) -> list[Job]:
+    groups: dict[str, list[RunSpec]] = {}
+    jobs: list[Job] = []
+    for spec in specs:
+        if get_train_group(spec.engine) is None:
+            jobs.append(Job((spec,), (spec.run_dir(out),)))
+        else:
+            groups.setdefault(_group_key(spec), []).append(spec)
+    for members in groups.values():
+        jobs.append(Job(tuple(members), tuple(spec.run_dir(out) for spec in members)))
+    return jobs
+
+
+def _group_key(spec: RunSpec) -> str:
+    fields = {k: v for k, v in spec.to_json().items() if k not in GROUP_VARYING_FIELDS}
+    return json.dumps(fields, sort_keys=True)
+
+
+# --- one job, in whichever process runs it ----------------------------------------------------------
+
+
+def train_job(job: Job, gym_packages: Sequence[str] = ()) -> None:
+    """Train ``job`` into its (prepared) run directories; never raises for a failing run.
+
+    The engine writes ``status: failed`` for a run that raises; anything that goes wrong before the
+    engine gets that far (an import, a custom env package) is written here, so every run of the job
+    ends with a ``result.json`` unless the process itself dies or is interrupted.
+    """
+    started = time.time()
+    try:
+        import_gym_packages(gym_packages)
+        engine = job.specs[0].engine
+        train_group = get_train_group(engine)
+        if train_group is not None:
+            train_group(list(job.specs), list(job.run_dirs))
+        else:
+            get_train(engine)(job.specs[0], job.run_dirs[0])
+    except Exception as err:
+        for run_dir in job.run_dirs:
+            if rundir.read_result(run_dir) is None:
+                rundir.write_result(
+                    run_dir,
+                    {
+                        "status": "failed",
+                        "error": f"{type(err).__name__}: {err}\n{traceback.format_exc()}",
+                        "wall_seconds": time.time() - started,
+                        "total_timesteps": 0,
+                    },
+                )
+
+
+def import_gym_packages(modules: Sequence[str]) -> None:
+    """Import modules that register extra Gymnasium ids (rl-zoo3's ``--gym-packages``)."""
+    for module in modules:
+        importlib.import_module(module)
+
+
+def _local_worker(job: Job, gym_packages: Sequence[str]) -> None:
+    # Ctrl-C reaches the whole process group: the engine sees KeyboardInterrupt and leaves its run
+    # incomplete. SIGTERM (sent by the driver when it stops) is turned into the same interrupt.
+    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    train_job(job, gym_packages)
+
+
+def _raise_keyboard_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+# --- progress -------------------------------------------------------------------------------------
+
+
+class GridProgress:
+    """Progress of a grid: a tqdm bar over env steps (ETA and steps/s from tqdm), one line per run.
+
+    Running local jobs are followed by reading the last row of their ``updates.csv`` (no channel
+    from the workers is needed, so a killed worker cannot break it); Ray jobs count when they end.
+    """
+
+    def __init__(self, jobs: Sequence[Job], skipped: int, quiet: bool):
+        from tqdm import tqdm
+
+        self.runs_total = sum(len(job.specs) for job in jobs) + skipped
+        self.runs_finished = skipped
+        self.failures = 0
+        self._finished_steps = 0
+        self._quiet = quiet
+        self._bar = tqdm(
+            total=sum(job.timesteps for job in jobs),
+            unit="step",
+            unit_scale=True,
+            dynamic_ncols=True,
+            disable=quiet,
+            desc="grid",
+        )
+        self._show_counts()
+
+    def running(self, jobs: Sequence[Job]) -> None:
+        """Move the bar to the steps of finished runs plus those the running ``jobs`` logged so far."""
+        steps = self._finished_steps + sum(_logged_steps(job) for job in jobs)
+        self._bar.update(max(min(steps, self._bar.total) - self._bar.n, 0))
+
+    def finished(self, job: Job, summary: GridSummary) -> None:
+        """Count the runs of a finished ``job`` and print one line per run (results from disk)."""
+        for spec, run_dir in zip(job.specs, job.run_dirs, strict=True):
+            result = rundir.read_result(run_dir) or {}
+            self.runs_finished += 1
+            label = f"{spec.env_id} {spec.schedule} seed {spec.seed}"
+            if result.get("status") == "done":
+                summary.done.append(run_dir)
+                line = (
+                    f"done    {label}: last100 {_fmt(result.get('last100'))}, mean_all "
+                    f"{_fmt(result.get('mean_all'))}, {result.get('wall_seconds', 0):.0f}s"
+                )
+            else:
+                self.failures += 1
+                error = str(result.get("error") or "no result.json").splitlines()[0]
+                summary.failed[run_dir] = error
+                line = f"FAILED  {label}: {error}"
+            self._bar.write(f"[{self.runs_finished}/{self.runs_total}] {line}")
+        self._finished_steps += job.timesteps
+        self.running(())
+        self._show_counts()
+
+    def _show_counts(self) -> None:
+        self._bar.set_postfix_str(f"runs {self.runs_finished}/{self.runs_total}, failed {self.failures}")
+
+    def close(self) -> None:
+        self._bar.close()
+
+
+def _logged_steps(job: Job) -> int:
+    """Env steps a running job has logged: the last ``updates.csv`` row's timestep, per member."""
+    path = job.run_dirs[0] / rundir.UPDATES_FILE
+    try:
+        lines = path.read_text().splitlines()
+    except OSError:
+        return 0
+    if len(lines) < 2:
+        return 0
+    column = rundir.UPDATE_COLUMNS.index("timestep")
+    try:
+        return int(lines[-1].split(",")[column]) * len(job.specs)
+    except (IndexError, ValueError):  # a row being written
+        return 0
+
+
+def _fmt(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2f}"
+
+
+# --- the grid ---------------------------------------------------------------------------------------
+
+
+def run_grid(
+    specs: Sequence[RunSpec],
+    out: Path,
+    *,
+    executor: str = "local",
+    workers: int | None = None,
+    ray_address: str | None = None,
+    gym_packages: Sequence[str] = (),
+    quiet: bool = False,
+    on_start: Callable[[Sequence[Job]], None] | None = None,
+) -> GridSummary:
+    """Run every spec not yet done under ``out``; return what happened.
+
+    :param specs: the grid (e.g. ``load_suite("paper").expand()``).
+    :param out: the output root; run ``k`` goes to ``specs[k].run_dir(out)``.
+    :param executor: ``local`` (worker processes on this machine) or ``ray``.
+    :param workers: local: processes at a time (default: the number of cores); ray without
+        ``ray_address``: the CPUs of the local Ray instance started here (default: all cores).
+    :param ray_address: a Ray cluster to join (``auto``: the one ``ray start`` made on this machine);
+        None starts a local Ray instance for the grid.
+    :param gym_packages: modules to import in every worker before training (custom Gymnasium ids).
+    :param quiet: no progress bar (the per-run lines are still printed).
+    :param on_start: called with the jobs once planning is done (tests use it to watch the grid).
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor: expected one of {list(EXECUTORS)}, got {executor!r}")
+    if workers is not None and workers <= 0:
+        raise ValueError(f"workers: expected a positive number of processes, got {workers}")
+    jobs, skipped = plan(specs, out)
+    summary = GridSummary(skipped=list(skipped))
+    if on_start is not None:
+        on_start(jobs)
+    progress = GridProgress(jobs, len(skipped), quiet)
+    try:
+        if executor == "local":
+            _run_local(jobs, workers or multiprocessing.cpu_count(), list(gym_packages), progress, summary)
+        else:
+            _run_ray(jobs, workers, ray_address, list(gym_packages), progress, summary)
+    finally:
+        progress.close()
+    return summary
+
+
+def _run_local(
+    jobs: Sequence[Job], workers: int, gym_packages: list[str], progress: GridProgress, summary: GridSummary
+) -> None:
+    # Workers come from a fork server that has imported the runner and the torch/SB3 engine once
+    # (about 4 s per process otherwise): each job still gets a fresh process, forked from a parent
+    # that never trained, ran XLA or started a thread pool. JAX is not preloaded: it must not be
+    # imported before a fork (its runtime is multithreaded), so the jax engine imports in the worker.
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["clipdecay.runner", "clipdecay.engines.sb3"])
+    waiting = list(jobs)
+    running: dict[Any, tuple[Any, Job]] = {}  # process sentinel -> (process, job)
+    try:
+        with _sigterm_as_interrupt():
+            while waiting or running:
+                while waiting and len(running) < workers:
+                    job = waiting.pop(0)
+                    for spec, run_dir in zip(job.specs, job.run_dirs, strict=True):
+                        rundir.prepare(run_dir, spec.to_json())
+                    process = context.Process(target=_local_worker, args=(job, gym_packages), name=job.label)
+                    process.start()
+                    running[process.sentinel] = (process, job)
+                for sentinel in multiprocessing.connection.wait(list(running), timeout=1.0):
+                    process, job = running.pop(sentinel)
+                    process.join()
+                    _record_dead_worker(job, process.exitcode)
+                    progress.finished(job, summary)
+                progress.running([job for _, job in running.values()])
+    except KeyboardInterrupt:
+        _stop_workers([process for process, _ in running.values()])
+        for _, job in running.values():
+            for run_dir in job.run_dirs:
+                (summary.done if rundir.is_done(run_dir) else summary.interrupted).append(run_dir)
+        summary.interrupted.extend(run_dir for job in waiting for run_dir in job.run_dirs)
+
+
+def _record_dead_worker(job: Job, exitcode: int | None) -> None:
+    """A worker that ended without ``result.json`` for a run died: say so in that run's result."""
+    for run_dir in job.run_dirs:
+        if rundir.read_result(run_dir) is None:
+            how = f"killed by signal {signal.Signals(-exitcode).name}" if exitcode and exitcode < 0 else None
+            rundir.write_result(
+                run_dir,
+                {
+                    "status": "failed",
+                    "error": f"WorkerDied: the worker process ended ({how or f'exit code {exitcode}'}) "
+                    "before the run finished",
+                    "wall_seconds": None,
+                    "total_timesteps": 0,
+                },
+            )
+
+
+def _stop_workers(processes: Sequence[Any], grace_seconds: float = 10.0) -> None:
+    """Interrupt the workers (they leave their runs incomplete), then kill what is still alive."""
+    for process in processes:
+        if process.is_alive():
+            process.terminate()  # SIGTERM -> KeyboardInterrupt in the worker
+    deadline = time.time() + grace_seconds
+    for process in processes:
+        process.join(max(deadline - time.time(), 0))
+        if process.is_alive():
+            process.kill()
+            process.join()
+
+
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Treat SIGTERM to the driver like Ctrl-C, so that ``kill`` stops the grid cleanly.
+
+    Only the main thread can install a handler; a grid driven from another thread keeps the default.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+# --- Ray --------------------------------------------------------------------------------------------
+
+
+def ray_job(job: Job, gym_packages: Sequence[str]) -> list[dict[str, bytes]]:
+    """A Ray task: train ``job`` in a temporary directory on this node, return each run's files."""
+    with tempfile.TemporaryDirectory(prefix="clipdecay-") as scratch:
+        local = Job(job.specs, tuple(Path(scratch) / f"run_{k}" for k in range(len(job.specs))))
+        for spec, run_dir in zip(local.specs, local.run_dirs, strict=True):
+            rundir.prepare(run_dir, spec.to_json())
+        train_job(local, gym_packages)
+        return [
+            {path.name: path.read_bytes() for path in sorted(run_dir.iterdir()) if path.is_file()}
+            for run_dir in local.run_dirs
+        ]
+
+
+def write_returned_files(run_dir: Path, files: dict[str, bytes]) -> None:
+    """Write a run's files that came back from a Ray task; ``result.json`` last, atomically."""
+    for name, content in files.items():
+        if name != rundir.RESULT_FILE:
+            (run_dir / name).write_bytes(content)
+    if rundir.RESULT_FILE in files:
+        rundir.atomic_write_text(run_dir / rundir.RESULT_FILE, files[rundir.RESULT_FILE].decode())
+
+
+def _run_ray(
+    jobs: Sequence[Job],
+    workers: int | None,
+    address: str | None,
+    gym_packages: list[str],
+    progress: GridProgress,
+    summary: GridSummary,
+) -> None:
+    import ray
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(  # "local": always a new instance, never one an earlier process left running
+            address=address or "local",
+            num_cpus=workers if address is None else None,
+            include_dashboard=False,
+            log_to_driver=False,
+            configure_logging=False,
+        )
+    task = ray.remote(ray_job)
+    pending: dict[Any, Job] = {}
+    try:
+        for job in jobs:
+            for spec, run_dir in zip(job.specs, job.run_dirs, strict=True):
+                rundir.prepare(run_dir, spec.to_json())
+            cpus = max(spec.torch_threads for spec in job.specs)
+            ref = task.options(num_cpus=cpus, max_retries=RAY_MAX_RETRIES, retry_exceptions=False).remote(
+                job, gym_packages
+            )
+            pending[ref] = job
+        with _sigterm_as_interrupt():
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
+                for ref in ready:
+                    job = pending.pop(ref)
+                    try:
+                        for run_dir, files in zip(job.run_dirs, ray.get(ref), strict=True):
+                            write_returned_files(run_dir, files)
+                    except ray.exceptions.RayError as err:  # the worker or node died, retries used up
+                        for run_dir in job.run_dirs:
+                            rundir.write_result(
+                                run_dir,
+                                {
+                                    "status": "failed",
+                                    "error": f"{type(err).__name__}: {str(err).splitlines()[0]}",
+                                    "wall_seconds": None,
+                                    "total_timesteps": 0,
+                                },
+                            )
+                    progress.finished(job, summary)
+    except KeyboardInterrupt:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        summary.interrupted.extend(run_dir for job in pending.values() for run_dir in job.run_dirs)
+    finally:
+        if started_here:
+            ray.shutdown()

@@ -1,0 +1,246 @@
+"""The grid runner: local worker processes and Ray, resume, failure isolation, kills, node loss."""
+
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+import ray
+
+import grid_envs
+from clipdecay import rundir, runner
+from clipdecay.cli import main
+from clipdecay.spec import load_suite
+
+TINY = {"total_timesteps": 2048, "eval_freq": 1024, "eval_episodes": 2}  # 8 updates of CartPole's 8 x 32
+
+
+def tiny_grid(**overrides):
+    """quick suite (the paper's CartPole): 2 schedules x 2 seeds, 2,048 env steps each."""
+    return load_suite("quick").expand(schedules=["constant", "linear"], seeds=[0, 1], overrides={**TINY, **overrides})
+
+
+def file_bytes(run_dir: Path) -> dict[str, bytes]:
+    return {path.name: path.read_bytes() for path in sorted(run_dir.iterdir())}
+
+
+def returns(run_dir: Path) -> list[float]:
+    return rundir.read_monitor(run_dir)["r"].tolist()
+
+
+@pytest.fixture(scope="module")
+def local_grid(tmp_path_factory):
+    """The tiny grid, once, on the local executor: the reference the other executors must match."""
+    out = tmp_path_factory.mktemp("local")
+    specs = tiny_grid()
+    summary = runner.run_grid(specs, out, workers=2, quiet=True)
+    return specs, out, summary
+
+
+def test_local_grid_runs_every_cell(local_grid) -> None:
+    specs, out, summary = local_grid
+    assert summary.exit_code == 0 and not summary.failed and not summary.skipped
+    assert sorted(summary.done) == sorted(spec.run_dir(out) for spec in specs)
+    for spec in specs:
+        directory = spec.run_dir(out)
+        result = rundir.read_result(directory)
+        assert result["status"] == "done" and result["total_timesteps"] == 2048
+        assert rundir.read_spec(directory) == spec.to_json()
+        assert len(rundir.read_updates(directory)) == 8
+        assert len(rundir.read_evaluations(directory)) == 2 * 2  # evaluations at 1,024 and 2,048 steps
+    # seeds and schedules are really different runs
+    assert len({tuple(returns(spec.run_dir(out))) for spec in specs}) == len(specs)
+
+
+def test_a_rerun_skips_done_runs_and_touches_nothing(local_grid) -> None:
+    specs, out, _ = local_grid
+    before = {spec.run_dir(out): file_bytes(spec.run_dir(out)) for spec in specs}
+    summary = runner.run_grid(specs, out, quiet=True)
+    assert summary.exit_code == 0 and not summary.done and len(summary.skipped) == len(specs)
+    assert {spec.run_dir(out): file_bytes(spec.run_dir(out)) for spec in specs} == before
+
+
+def test_grid_runs_match_single_train_runs(local_grid, tmp_path) -> None:
+    """A run in a grid worker is the same run as ``clipdecay train`` of its spec (same seed, same numbers)."""
+    specs, out, _ = local_grid
+    spec = specs[-1]
+    assert main(["train", "--suite", "quick", "--env", spec.env_id, "--schedule", spec.schedule, "--seed",
+                 str(spec.seed), "--out", str(tmp_path), "--quiet",
+                 *[arg for key, value in TINY.items() for arg in ("--set", f"{key}={value}")]]) == 0  # fmt: skip
+    assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(out))
+
+
+def test_a_failing_run_is_isolated_and_reported(tmp_path, capsys) -> None:
+    suite = load_suite("quick")
+    task = {**TINY, "n_envs": 8, "n_steps": 32, "batch_size": 256}
+    specs = [
+        suite.spec(grid_envs.EXPLODING, "constant", 0, task),
+        suite.spec(grid_envs.NAN_REWARD, "constant", 0, task),
+        *tiny_grid()[:2],
+    ]
+    summary = runner.run_grid(specs, tmp_path, workers=2, gym_packages=["grid_envs"], quiet=True)
+    assert summary.exit_code == 1
+    assert set(summary.failed) == {specs[0].run_dir(tmp_path), specs[1].run_dir(tmp_path)}
+    assert "the simulator blew up" in summary.failed[specs[0].run_dir(tmp_path)]
+    assert rundir.read_result(specs[0].run_dir(tmp_path))["error"].count("Traceback") == 1
+    assert sorted(summary.done) == sorted(spec.run_dir(tmp_path) for spec in specs[2:])
+    described = summary.describe()
+    assert "2 done, 2 failed" in described and grid_envs.EXPLODING in described
+    assert "FAILED" in capsys.readouterr().out  # the per-run line
+
+
+def _workers_of(driver: psutil.Process) -> list[psutil.Process]:
+    """The grid's worker processes: children of the driver's multiprocessing fork server."""
+    servers = [child for child in driver.children() if "forkserver" in " ".join(child.cmdline())]
+    return [worker for server in servers for worker in server.children()]
+
+
+def _wait_for(condition, timeout: float = 120.0, what: str = "condition") -> None:
+    deadline = time.time() + timeout
+    while not condition():
+        assert time.time() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+def _cli_run(out: Path, *extra: str) -> subprocess.Popen:
+    args = ["run", "quick", "--schedules", "constant", "linear", "--seed-list", "0", "1", "--out", str(out), "--quiet"]
+    args += [arg for key, value in TINY.items() for arg in ("--set", f"{key}={value}")]
+    code = "import sys; from clipdecay.cli import main; sys.exit(main(sys.argv[1:]))"
+    return subprocess.Popen([sys.executable, "-c", code, *args, *extra], stdout=subprocess.PIPE, text=True)
+
+
+def _done_dirs(out: Path) -> list[Path]:
+    return [path.parent for path in out.rglob(rundir.RESULT_FILE) if rundir.is_done(path.parent)]
+
+
+def test_kill_9_of_a_worker_then_rerun_completes_each_run_exactly_once(tmp_path, local_grid) -> None:
+    specs, reference_out, _ = local_grid
+    grid = _cli_run(tmp_path, "--workers", "1")
+    driver = psutil.Process(grid.pid)
+    _wait_for(lambda: len(_done_dirs(tmp_path)) == 1, what="the first run to finish")
+    finished_before = {path: file_bytes(path) for path in _done_dirs(tmp_path)}
+    # the second run is training now: kill its worker the hard way once it has logged an update
+    second = [spec.run_dir(tmp_path) for spec in specs if spec.run_dir(tmp_path) not in finished_before]
+    _wait_for(lambda: any((path / rundir.UPDATES_FILE).exists() for path in second), what="run 2 to train")
+    (victim,) = _workers_of(driver)
+    victim.send_signal(signal.SIGKILL)
+    output, _ = grid.communicate(timeout=300)
+    assert grid.returncode == 1, output  # the grid went on, and says a run failed
+    killed = [spec.run_dir(tmp_path) for spec in specs if not rundir.is_done(spec.run_dir(tmp_path))]
+    assert len(killed) == 1 and "killed by signal SIGKILL" in rundir.read_result(killed[0])["error"]
+    assert "3 done, 1 failed" in output
+
+    rerun = _cli_run(tmp_path)
+    output, _ = rerun.communicate(timeout=300)
+    assert rerun.returncode == 0, output
+    assert "1 done, 0 failed, 3 skipped" in output
+    for path, content in finished_before.items():
+        assert file_bytes(path) == content  # byte for byte: a finished run is never touched again
+    for spec in specs:  # every run complete, once: the same numbers as the uninterrupted grid
+        assert rundir.is_done(spec.run_dir(tmp_path))
+        assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(reference_out))
+
+
+def test_kill_9_of_the_whole_grid_then_rerun_redoes_only_incomplete_runs(tmp_path, local_grid) -> None:
+    specs, reference_out, _ = local_grid
+    grid = _cli_run(tmp_path, "--workers", "2")
+    driver = psutil.Process(grid.pid)
+    _wait_for(lambda: len(_done_dirs(tmp_path)) >= 1, what="a run to finish")
+    processes = [driver, *driver.children(recursive=True)]
+    finished_before = {path: file_bytes(path) for path in _done_dirs(tmp_path)}
+    for process in processes:  # as an out-of-memory killer or a lost machine would: no clean-up at all
+        process.send_signal(signal.SIGKILL)
+    grid.wait(timeout=60)
+    incomplete = [spec.run_dir(tmp_path) for spec in specs if not rundir.is_done(spec.run_dir(tmp_path))]
+    assert incomplete, "the kill came too late to interrupt anything"
+
+    summary = runner.run_grid(specs, tmp_path, quiet=True)
+    assert summary.exit_code == 0 and sorted(summary.done) == sorted(incomplete)
+    for path, content in finished_before.items():
+        assert file_bytes(path) == content
+    for spec in specs:
+        assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(reference_out))
+
+
+def test_ctrl_c_leaves_interrupted_runs_incomplete(tmp_path) -> None:
+    grid = _cli_run(tmp_path, "--workers", "2")
+    _wait_for(lambda: any(tmp_path.rglob(rundir.UPDATES_FILE)), what="training to start")
+    grid.send_signal(signal.SIGINT)  # the driver stops its workers, as Ctrl-C in a terminal does
+    output, _ = grid.communicate(timeout=120)
+    assert grid.returncode == 130, output
+    assert "interrupted (rerun to finish them)" in output
+    results = [rundir.read_result(path.parent) for path in tmp_path.rglob(rundir.SPEC_FILE)]
+    assert all(result is None or result["status"] == "done" for result in results)  # nothing marked failed
+
+
+def test_bad_input_fails_before_any_work(tmp_path, capsys) -> None:
+    assert main(["run", "quick", "--envs", "Nope-v9", "--out", str(tmp_path)]) == 2
+    assert "unknown env(s) ['Nope-v9']" in capsys.readouterr().err
+    assert main(["run", "quick", "--workers", "0", "--out", str(tmp_path)]) == 2
+    assert "--workers" in capsys.readouterr().err
+    assert main(["run", "quick", "--ray-address", "auto", "--out", str(tmp_path)]) == 2
+    assert "--executor ray" in capsys.readouterr().err
+    assert main(["run", "quick", "--set", "n_steps=-1", "--out", str(tmp_path)]) == 2
+    assert "n_steps" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_different_spec_in_the_way_is_an_error_naming_the_field(local_grid, capsys) -> None:
+    _, out, _ = local_grid
+    args = ["run", "quick", "--schedules", "constant", "--seed-list", "0", "--out", str(out), "--set", "n_epochs=3"]
+    args += [arg for key, value in TINY.items() for arg in ("--set", f"{key}={value}")]
+    assert main(args) == 2
+    assert "n_epochs: 20 -> 3" in capsys.readouterr().err
+
+
+# --- Ray -------------------------------------------------------------------------------------------
+
+
+def test_ray_executor_on_a_local_ray_instance_matches_the_local_executor(tmp_path, local_grid) -> None:
+    specs, reference_out, _ = local_grid
+    summary = runner.run_grid(specs, tmp_path, executor="ray", workers=2, quiet=True)
+    assert summary.exit_code == 0 and len(summary.done) == len(specs)
+    assert not ray.is_initialized()  # the instance the runner started is shut down again
+    for spec in specs:
+        directory = spec.run_dir(tmp_path)
+        assert sorted(path.name for path in directory.iterdir()) == sorted(
+            path.name for path in spec.run_dir(reference_out).iterdir()
+        )
+        assert returns(directory) == returns(spec.run_dir(reference_out))
+
+
+def test_ray_two_node_cluster_survives_losing_a_worker_node(tmp_path, local_grid) -> None:
+    from ray.cluster_utils import Cluster
+    from ray.util.state import list_tasks
+
+    specs, reference_out, _ = local_grid
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    worker_node = cluster.add_node(num_cpus=1)
+    cluster.wait_for_nodes()
+    outcome: dict = {}
+    try:
+        ray.init(address=cluster.address)
+        thread = threading.Thread(
+            target=lambda: outcome.update(summary=runner.run_grid(specs, tmp_path, executor="ray", quiet=True))
+        )
+        thread.start()
+
+        def running_on_worker_node() -> bool:
+            tasks = list_tasks(filters=[("state", "=", "RUNNING")])
+            return any(task.node_id == worker_node.node_id for task in tasks)
+
+        _wait_for(running_on_worker_node, what="a run on the worker node")
+        cluster.remove_node(worker_node)  # its raylet and workers die mid-run
+        thread.join(timeout=600)
+        assert not thread.is_alive()
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+    summary = outcome["summary"]
+    assert summary.exit_code == 0 and len(summary.done) == len(specs)
+    for spec in specs:  # the run that lost its node was retried on the head and is the same run
+        assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(reference_out))
