@@ -22,10 +22,10 @@ $(STAMP): pyproject.toml Makefile
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
-# Until `clipdecay run` exists, the quick suite's runs are `clipdecay train` calls, two at a time
-# (finished runs are skipped, so an interrupted `make reproduce` picks up where it stopped).
+# The quick suite on every core; finished runs are skipped, so an interrupted `make reproduce`
+# picks up where it stopped.
 reproduce: $(STAMP)
-	$(BIN)/clipdecay list quick --as-train-args | xargs -P 2 -L 1 $(BIN)/clipdecay train --quiet --out $(OUT)
+	$(BIN)/clipdecay run quick --out $(OUT)
 	$(BIN)/clipdecay report $(OUT)/quick --out $(OUT)/quick/report
 	@echo "report: $(OUT)/quick/report/report.html"
 

@@ -93,6 +93,8 @@ def _train(args: argparse.Namespace) -> int:
     if args.env not in suite.tasks:
         print(f"note: {args.env} is not a task of suite {suite.name!r}; using the suite's defaults", file=sys.stderr)
     if args.tensorboard is not None:
+        if spec.engine != "sb3":
+            raise UsageError(f"--tensorboard: only the sb3 engine writes TensorBoard logs (engine: {spec.engine})")
         try:
             import tensorboard  # noqa: F401
         except ImportError:
@@ -111,7 +113,8 @@ def _train(args: argparse.Namespace) -> int:
     bar = None if args.quiet else _progress_bar(spec.total_timesteps, f"{spec.env_id} {spec.schedule} seed {spec.seed}")
     progress = None if bar is None else functools.partial(_show_update, bar)
     try:
-        engine_train(spec, run_dir, progress=progress, tensorboard_log=args.tensorboard)
+        extra = {} if args.tensorboard is None else {"tensorboard_log": args.tensorboard}
+        engine_train(spec, run_dir, progress=progress, **extra)
     except Exception as err:
         print(
             f"clipdecay: run failed: {type(err).__name__}: {err} (traceback in {run_dir / rundir.RESULT_FILE})",
