@@ -9,7 +9,7 @@ Both sides train the same RunSpec with the same PPO hyperparameters on one torch
 Evaluation is off on both sides (it is work the user asks for, not overhead). The two alternate
 (plain, engine, plain, engine, ...) so that drift of the machine hits both; the medians are compared.
 
-    .venv/bin/python benchmarks/sb3_overhead.py                      # CartPole-v1, 100k steps, 5 pairs (about 5 minutes)
+    .venv/bin/python benchmarks/sb3_overhead.py              # CartPole-v1, 100k steps, 5 pairs (about 5 minutes)
     .venv/bin/python benchmarks/sb3_overhead.py --env Acrobot-v1 --timesteps 100000
 """
 

@@ -244,3 +244,16 @@ def test_ray_two_node_cluster_survives_losing_a_worker_node(tmp_path, local_grid
     assert summary.exit_code == 0 and len(summary.done) == len(specs)
     for spec in specs:  # the run that lost its node was retried on the head and is the same run
         assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(reference_out))
+
+
+def test_a_jax_grid_trains_each_task_as_one_batched_group(tmp_path) -> None:
+    specs = load_suite("quick").expand(schedules=["constant", "linear"], seeds=[0, 1], overrides=TINY, engine="jax")
+    jobs, skipped = runner.plan(specs, tmp_path)
+    assert not skipped and [len(job.specs) for job in jobs] == [4]  # seeds x schedules of the task: one program
+    summary = runner.run_grid(specs, tmp_path, workers=2, quiet=True)
+    assert summary.exit_code == 0 and sorted(summary.done) == sorted(spec.run_dir(tmp_path) for spec in specs)
+    for spec in specs:
+        directory = spec.run_dir(tmp_path)
+        assert rundir.read_spec(directory) == spec.to_json() and "/jax/" in str(directory)
+        assert len(rundir.read_updates(directory)) == 8 and len(rundir.read_evaluations(directory)) == 2 * 2
+    assert len({tuple(returns(spec.run_dir(tmp_path))) for spec in specs}) == len(specs)

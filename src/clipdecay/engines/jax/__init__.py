@@ -1,0 +1,344 @@
+"""The jax engine: SB3's PPO (``ppo.py``) compiled with JAX; writes the run directory of docs/design.md.
+
+* JAX environments (``envs.JAX_ENV_IDS``: CartPole-v1, Acrobot-v1, Pendulum-v1, Pendulum-v0): rollout,
+  GAE and the whole update are one jitted call per update; a group of runs that differ only in seed
+  and clip schedule is one ``jit(vmap(update))`` over its members.
+* Any other Gymnasium id (PyBullet, MuJoCo): ``host.py`` steps the SB3 vector env on the host with a
+  jitted policy step and the same jitted update; a group runs its members one after another.
+
+A thin Python loop calls the jitted update and writes each update's rows and episodes as they come
+(docs/jax_engine.md: why not io_callback). ``train`` is ``train_group`` of one spec.
+"""
+
+from __future__ import annotations
+
+import functools
+import operator
+import platform
+import time
+from collections.abc import Callable, Sequence
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from clipdecay.engines.jax import ppo
+from clipdecay.engines.jax.envs import is_jax_env, make_jax_env
+from clipdecay.engines.jax.files import RunFiles
+from clipdecay.envs import check_env_id
+from clipdecay.spec import RunSpec
+
+ProgressFn = Callable[[dict[str, Any]], None]
+"""Called after every update: ``train`` with the updates.csv row plus ``total_timesteps`` and ``last100``;
+``train_group`` with ``update, timestep, total_timesteps, members, fps`` (per member)."""
+
+_VERSIONED = ("clipdecay", "jax", "jaxlib", "gymnax", "optax", "flax", "gymnasium", "pybullet", "numpy")
+GROUP_VARYING = ("seed", "schedule", "clip_range")  # the fields members of one group may differ in
+EVAL_STREAM = 0xE7A1  # fold_in(PRNGKey(seed), EVAL_STREAM): the evaluation's key stream, apart from training's
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of python and of the libraries that shape a run, for ``spec.json``."""
+    versions = {"python": platform.python_version()}
+    for name in _VERSIONED:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+# --- checking a spec before any work ------------------------------------------------------------
+
+
+def check_spec(spec: RunSpec) -> None:
+    """Raise ``ValueError`` naming the field when the jax engine cannot run ``spec`` as it says."""
+    if spec.engine != "jax":
+        raise ValueError(f"engine: the jax engine trains specs with engine 'jax', got {spec.engine!r}")
+    if not is_jax_env(spec.env_id):
+        try:
+            check_env_id(spec.env_id)
+        except ValueError as err:
+            raise ValueError(f"env_id: neither a JAX environment nor a Gymnasium id: {err}") from None
+    rollout = spec.n_steps * spec.n_envs
+    if rollout % spec.batch_size:
+        raise ValueError(
+            f"batch_size: {spec.batch_size} does not divide n_steps * n_envs = {rollout}; the jax engine needs "
+            "equal minibatches (SB3 would train on a last, smaller one)"
+        )
+    for field, schedule in (("clip_range", spec.clip_schedule()), ("learning_rate", spec.learning_rate_schedule())):
+        initial = getattr(schedule, "initial", schedule)
+        with np.errstate(over="ignore", under="ignore"):
+            as_float32 = np.float32(initial)
+        if not np.isfinite(as_float32) or as_float32 == 0:
+            raise ValueError(f"{field}: {initial!r} is outside float32's range, which the jax engine computes in")
+    if spec.use_sde and is_jax_env(spec.env_id) and make_jax_env(spec.env_id).discrete:
+        raise ValueError(f"use_sde: gSDE needs a continuous action space; {spec.env_id} is discrete")
+
+
+def check_group(specs: Sequence[RunSpec]) -> None:
+    """Raise ``ValueError`` naming the field when ``specs`` differ in more than seed, schedule, clip_range."""
+    if not specs:
+        raise ValueError("train_group needs at least one spec")
+    first = specs[0].to_json()
+    for spec in specs[1:]:
+        other = spec.to_json()
+        differing = sorted(k for k in first if k not in GROUP_VARYING and first[k] != other[k])
+        if differing:
+            raise ValueError(
+                f"{differing[0]}: the specs of a group may differ only in {', '.join(GROUP_VARYING)}; "
+                f"{spec.schedule} seed {spec.seed} differs in {', '.join(differing)}"
+            )
+    for spec in specs:
+        check_spec(spec)
+
+
+def config_from_spec(
+    spec: RunSpec, observation_size: int, discrete: bool, action_dim: int, low: Any, high: Any
+) -> ppo.Config:
+    """The static ``ppo.Config`` of ``spec`` on an env with these spaces."""
+    return ppo.Config(
+        observation_size=observation_size,
+        discrete=discrete,
+        action_dim=action_dim,
+        action_low=tuple(float(x) for x in low),
+        action_high=tuple(float(x) for x in high),
+        n_envs=spec.n_envs,
+        n_steps=spec.n_steps,
+        batch_size=spec.batch_size,
+        n_epochs=spec.n_epochs,
+        gamma=spec.gamma,
+        gae_lambda=spec.gae_lambda,
+        ent_coef=spec.ent_coef,
+        vf_coef=spec.vf_coef,
+        max_grad_norm=spec.max_grad_norm,
+        normalize_advantage=spec.normalize_advantage,
+        use_sde=spec.use_sde,
+        sde_sample_freq=spec.sde_sample_freq,
+        net_arch_pi=tuple(spec.net_arch_pi),
+        net_arch_vf=tuple(spec.net_arch_vf),
+        activation=spec.activation,
+        ortho_init=spec.ortho_init,
+        log_std_init=spec.log_std_init,
+        normalize_obs=spec.normalize_obs,
+        normalize_reward=spec.normalize_reward,
+        bootstrap_timeouts=spec.bootstrap_timeouts,
+    )
+
+
+def member_of(spec: RunSpec) -> ppo.Member:
+    """The per-run data of ``spec``: its seed's key, its clip schedule and its learning-rate schedule."""
+    return ppo.Member(
+        key=jax.random.PRNGKey(spec.seed),
+        total_timesteps=jnp.int32(spec.total_timesteps),
+        clip_range=ppo.schedule_params(spec.clip_schedule()),
+        learning_rate=ppo.schedule_params(spec.learning_rate_schedule()),
+    )
+
+
+def eval_key(spec: RunSpec) -> jax.Array:
+    """The base key of the evaluations of ``spec`` (each evaluation folds in its env-step count)."""
+    return jax.random.fold_in(jax.random.PRNGKey(spec.seed), EVAL_STREAM)
+
+
+def update_row(update: int, info: Any, fps: int) -> dict[str, Any]:
+    """An updates.csv row from one member's ``ppo.UpdateInfo`` (host numpy values)."""
+    return {
+        "update": update,
+        "timestep": None,  # filled by the caller
+        "progress_remaining": float(info.progress_remaining),
+        "clip_range": float(info.clip_range),
+        "clip_fraction": float(info.clip_fraction),
+        "approx_kl": float(info.approx_kl),
+        "entropy": float(info.entropy),
+        "policy_loss": float(info.policy_loss),
+        "value_loss": float(info.value_loss),
+        "learning_rate": float(info.learning_rate),
+        "explained_variance": float(info.explained_variance),
+        "fps": fps,
+    }
+
+
+# --- the public entry points --------------------------------------------------------------------
+
+
+def train(
+    spec: RunSpec, run_dir: Path, progress: ProgressFn | None = None, tensorboard_log: str | Path | None = None
+) -> None:
+    """Train ``spec`` and write the run directory ``run_dir`` (created if missing).
+
+    ``result.json`` is written last, atomically: ``status: done`` with the headline metrics, or
+    ``status: failed`` with the error and traceback, after which the exception is raised again. An
+    interrupt (Ctrl-C) writes no ``result.json``.
+
+    :param spec: the run (``engine: jax``).
+    :param run_dir: the run directory (normally ``spec.run_dir(out)``, prepared by ``rundir.prepare``).
+    :param progress: called after every update with the updates.csv row plus ``total_timesteps`` and
+        ``last100`` (the mean of the last 100 episodes, or None), e.g. to draw a progress bar.
+    :param tensorboard_log: not supported by this engine; must be None (the CLI passes it).
+    """
+    if tensorboard_log is not None:
+        raise ValueError("tensorboard_log: the jax engine writes no TensorBoard logs; leave it None")
+    _train(
+        [spec],
+        [Path(run_dir)],
+        None
+        if progress is None
+        else lambda rows, files, _: progress(
+            {**rows[0], "total_timesteps": spec.total_timesteps, "last100": files[0].last100}
+        ),
+    )
+
+
+def train_group(specs: Sequence[RunSpec], run_dirs: Sequence[Path], progress: ProgressFn | None = None) -> None:
+    """Train runs that differ only in seed, schedule and clip_range as one compiled program.
+
+    Each member gets its complete run directory (its own spec.json and result.json). A member whose
+    parameters or returns stop being finite is failed; the others go on and are done. An exception that
+    stops the whole group writes failed results for the members without one and is raised again.
+    Host-stepped envs (not JAX) run their members one after another.
+
+    :param specs: the members (``ValueError`` naming the field when they differ in anything else).
+    :param run_dirs: one run directory per member, in the same order.
+    :param progress: called after every update with ``update``, ``timestep`` and ``total_timesteps``
+        (env steps per member), ``members`` (their number) and ``fps`` (env steps per second per member).
+    """
+    if len(specs) != len(run_dirs):
+        raise ValueError(f"run_dirs: {len(run_dirs)} directories for {len(specs)} specs")
+
+    def group_progress(rows: list[dict[str, Any]], files: list[RunFiles], members: int) -> None:
+        row = rows[0]
+        progress(
+            {
+                "update": row["update"],
+                "timestep": row["timestep"],
+                "total_timesteps": specs[0].total_timesteps,
+                "members": members,
+                "fps": row["fps"],
+            }
+        )
+
+    _train(list(specs), [Path(d) for d in run_dirs], None if progress is None else group_progress)
+
+
+def _train(specs: list[RunSpec], run_dirs: list[Path], on_update: Callable[..., None] | None) -> None:
+    check_group(specs)
+    versions = library_versions()
+    host = not is_jax_env(specs[0].env_id)
+    files = [
+        RunFiles(spec, run_dir, versions, write_monitor=not host) for spec, run_dir in zip(specs, run_dirs, strict=True)
+    ]
+    try:
+        if host:
+            from clipdecay.engines.jax import host as host_path
+
+            for member_files in files:  # one after another (docs/jax_engine.md)
+                host_path.train_host(member_files, on_update)
+        else:
+            _train_compiled(specs, files, on_update)
+    except Exception as err:  # a KeyboardInterrupt leaves the runs incomplete, to be redone
+        for member_files in files:
+            if not member_files.finished:
+                member_files.failed(err)
+        raise
+    if all(member_files.error is not None for member_files in files):  # nothing trained: say so to the caller
+        raise files[0].error
+
+
+@functools.lru_cache(maxsize=4)
+def _compiled(config: ppo.Config, env_id: str, n_members: int) -> tuple[Any, Any]:
+    """``jit(vmap(init))`` and ``jit(vmap(update))`` for ``n_members`` members, compiled now and kept,
+    so that runs of the same config in one process (another seed, schedule or budget) compile once."""
+    program = ppo.make_train(config, make_jax_env(env_id))
+    schedule = ppo.ScheduleParams(
+        *(jax.ShapeDtypeStruct((n_members,), dtype) for dtype in (jnp.int32, jnp.float32, jnp.float32))
+    )
+    members = ppo.Member(
+        jax.ShapeDtypeStruct((n_members, 2), jnp.uint32),
+        jax.ShapeDtypeStruct((n_members,), jnp.int32),
+        schedule,
+        schedule,
+    )
+    init = jax.jit(jax.vmap(program.init)).lower(members).compile()
+    runner = jax.eval_shape(jax.vmap(program.init), members)
+    update = jax.jit(jax.vmap(program.update)).lower(runner, members).compile()
+    return init, update
+
+
+@functools.lru_cache(maxsize=4)
+def _evaluator(config: ppo.Config, env_id: str, episodes: int) -> Any:
+    """``jit(vmap(evaluate))`` of ``episodes`` episodes (compiled at its first call, then kept)."""
+    return jax.jit(jax.vmap(ppo.make_train(config, make_jax_env(env_id), eval_episodes=episodes).evaluate))
+
+
+def _train_compiled(specs: list[RunSpec], files: list[RunFiles], on_update: Callable[..., None] | None) -> None:
+    """All members as one ``jit(vmap(update))``, driven update by update from here."""
+    spec = specs[0]
+    env = make_jax_env(spec.env_id)
+    action_dim = env.n_actions if env.discrete else len(env.action_low)
+    config = config_from_spec(spec, env.observation_size, env.discrete, action_dim, env.action_low, env.action_high)
+    members = jax.tree.map(lambda *xs: jnp.stack(xs), *[member_of(s) for s in specs])
+    eval_keys = jnp.stack([eval_key(s) for s in specs])
+    # compiled before the clock starts (fps counts training, as SB3's does)
+    init, update = _compiled(config, spec.env_id, len(specs))
+    evaluate = _evaluator(config, spec.env_id, spec.eval_episodes)
+    runner = init(members)
+    # EvalCallback counts env.step calls (vector steps): it evaluates every eval_freq // n_envs of them
+    eval_every = max(spec.eval_freq // spec.n_envs, 1) if spec.eval_freq > 0 else 0
+
+    alive = [True] * len(specs)
+    n_updates = config.n_updates(spec.total_timesteps)
+    started = time.time()
+    params = runner.learner.params  # the policy of the rollout in flight, for its evaluations
+    runner, out = update(runner, members)
+    for index in range(n_updates):
+        # dispatch the next update before reading this one (JAX runs it asynchronously): its compute
+        # overlaps the writing of this update's files. Its inputs are made ready first: a computation
+        # queued on XLA's CPU client while the one it depends on still runs was seen to hang for good
+        # (jaxlib 0.10.2, 2 cores), so at most one update is ever in flight.
+        jax.block_until_ready(runner)
+        next_params = runner.learner.params
+        pending = update(runner, members) if index + 1 < n_updates else None
+        out = jax.device_get(out)
+        start_step = index * config.rollout_size
+        timestep = start_step + config.rollout_size
+        fps = int(timestep / max(time.time() - started, 1e-9))
+        rows = []
+        for m, member_files in enumerate(files):
+            if not alive[m]:
+                continue
+            done = out.episodes.done[m]
+            for step, env_index in zip(*np.nonzero(done), strict=True):  # in order of step, then env
+                member_files.episode(
+                    out.episodes.returns[m, step, env_index],
+                    out.episodes.lengths[m, step, env_index],
+                    start_step + (int(step) + 1) * config.n_envs,
+                    int(env_index),
+                )
+            row = {**update_row(index + 1, jax.tree.map(operator.itemgetter(m), out.info), fps), "timestep": timestep}
+            member_files.update(row)
+            rows.append(row)
+            if not out.finite[m]:
+                alive[m] = False
+                member_files.failed(FloatingPointError(f"parameters are not finite after update {index + 1}"))
+        if eval_every:
+            calls = index * config.n_steps + np.arange(1, config.n_steps + 1)
+            for step in np.flatnonzero(calls % eval_every == 0):
+                at_step = operator.itemgetter((slice(None), step))  # members x steps -> members
+                norm = None if out.normalizers is None else jax.tree.map(at_step, out.normalizers)
+                keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(eval_keys, int(calls[step]))
+                returns, lengths = jax.device_get(evaluate(params, norm, keys))
+                for m, member_files in enumerate(files):
+                    if alive[m]:
+                        member_files.evaluation(int(calls[step]) * config.n_envs, returns[m], lengths[m])
+        if on_update is not None and rows:
+            on_update(rows, [f for f, a in zip(files, alive, strict=True) if a], sum(alive))
+        if pending is None or not any(alive):
+            break
+        (runner, out), params = pending, next_params
+    for m, member_files in enumerate(files):
+        if alive[m]:
+            member_files.done()

@@ -1,0 +1,729 @@
+"""PPO in JAX: Stable-Baselines3's PPO, written out top to bottom in one file (CleanRL / PureJaxRL style).
+
+Read it in order: config, schedules, networks, action distributions (Categorical, DiagGaussian,
+gSDE), the loss, one update over a filled rollout buffer (GAE, epochs, minibatches, Adam), the
+rollout on a JAX environment, evaluation, and ``make_train`` which puts them together.
+
+Every trick is SB3's and says where it comes from. Paths are relative to the installed package
+``stable_baselines3/`` (SB3 2.x):
+
+* ``ppo/ppo.py``                      ``PPO.train``: the loss, clip fraction, approx KL, logging
+* ``common/on_policy_algorithm.py``   ``collect_rollouts`` (timeout bootstrap, action clipping, gSDE
+                                      resampling) and ``learn`` (the progress_remaining schedule)
+* ``common/buffers.py``               ``RolloutBuffer.compute_returns_and_advantage`` (GAE) and ``get``
+* ``common/policies.py``              ``ActorCriticPolicy`` (separate pi/vf MLPs, orthogonal init gains)
+* ``common/distributions.py``         ``CategoricalDistribution``, ``DiagGaussianDistribution``,
+                                      ``StateDependentNoiseDistribution``
+* ``common/vec_env/vec_normalize.py`` observation / reward normalization (``normalize.py`` here)
+
+Everything is float32. ``make_train(config)`` returns pure functions; ``jax.vmap`` over their
+``Member`` argument (seed key and clip / learning-rate schedule parameters) trains many runs as one
+program.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import optax
+
+from clipdecay.engines.jax import normalize as vecnorm
+from clipdecay.schedules import SCHEDULE_TYPES, Schedule, schedule_from_config
+
+# ------------------------------------------------------------------------------------------------
+# 1. Config: the static hyperparameters of a run (everything a group of runs shares)
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Config:
+    """Static hyperparameters; the RunSpec fields of the same names (SB3's PPO arguments).
+
+    :param observation_size: length of the (flat) observation vector.
+    :param discrete: Discrete action space (Categorical policy) or Box (Gaussian / gSDE policy).
+    :param action_dim: number of discrete actions, or the Box's dimension.
+    :param action_low: Box lower bounds (actions are clipped to them before the env step); () if discrete.
+    :param action_high: Box upper bounds; () if discrete.
+
+    The budget is no field here but ``Member.total_timesteps`` (data), so that runs of other budgets
+    reuse a compiled program.
+    """
+
+    observation_size: int
+    discrete: bool
+    action_dim: int
+    action_low: tuple[float, ...]
+    action_high: tuple[float, ...]
+    n_envs: int
+    n_steps: int
+    batch_size: int
+    n_epochs: int
+    gamma: float
+    gae_lambda: float
+    ent_coef: float
+    vf_coef: float
+    max_grad_norm: float
+    normalize_advantage: bool
+    use_sde: bool
+    sde_sample_freq: int
+    net_arch_pi: tuple[int, ...]
+    net_arch_vf: tuple[int, ...]
+    activation: str
+    ortho_init: bool
+    log_std_init: float
+    normalize_obs: bool
+    normalize_reward: bool
+    bootstrap_timeouts: bool
+
+    def __post_init__(self) -> None:
+        assert self.rollout_size % self.batch_size == 0, (
+            f"batch_size ({self.batch_size}) must divide n_steps * n_envs ({self.rollout_size}): SB3 would train on a "
+            "last, smaller minibatch, which a compiled program with static shapes does not; pick a divisor"
+        )
+        assert not (self.use_sde and self.discrete), "use_sde needs a Box action space (SB3 allows gSDE only there)"
+
+    @property
+    def rollout_size(self) -> int:
+        return self.n_steps * self.n_envs
+
+    def n_updates(self, total_timesteps: int) -> int:
+        """SB3's ``learn`` loops while ``num_timesteps < total_timesteps``: ceil(T / rollout) updates."""
+        return -(-total_timesteps // self.rollout_size)
+
+
+# ------------------------------------------------------------------------------------------------
+# 2. Schedules as data: clip range and learning rate of ``clipdecay.schedules``, computed in JAX
+# ------------------------------------------------------------------------------------------------
+
+SCHEDULE_KINDS = tuple(SCHEDULE_TYPES)  # ("constant", "linear", "exponential"): the index is the data
+
+
+class ScheduleParams(NamedTuple):
+    """A ``clipdecay.schedules`` schedule as arrays, so that vmapped members can differ in it."""
+
+    kind: jax.Array  # int32 index into SCHEDULE_KINDS
+    initial: jax.Array  # float32
+    alpha: jax.Array  # float32 (used by exponential only)
+
+
+def schedule_params(schedule: Schedule | float) -> ScheduleParams:
+    """The arrays of a schedule object (or of a constant number, e.g. a fixed learning rate)."""
+    if not isinstance(schedule, Schedule):
+        schedule = schedule_from_config(float(schedule))
+    return ScheduleParams(
+        kind=jnp.int32(SCHEDULE_KINDS.index(schedule.type_name)),
+        initial=jnp.float32(schedule.initial),
+        alpha=jnp.float32(getattr(schedule, "alpha", 1.0)),
+    )
+
+
+def schedule_value(s: ScheduleParams, progress_remaining: jax.Array) -> jax.Array:
+    """``clipdecay.schedules`` in JAX: constant eps0; linear max(p eps0, 0) (paper eq. 5);
+    exponential max(alpha^(100 (1 - p)) eps0, 0) (paper eq. 6)."""
+    p = progress_remaining
+    return jnp.select(
+        [s.kind == 0, s.kind == 1],
+        [s.initial, jnp.maximum(p * s.initial, 0.0)],
+        jnp.maximum(s.alpha ** (100.0 * (1.0 - p)) * s.initial, 0.0),
+    )
+
+
+class Member(NamedTuple):
+    """What may differ between the runs of one compiled program (vmapped, leading axis = members)."""
+
+    key: jax.Array  # jax.random.PRNGKey(seed)
+    total_timesteps: jax.Array  # int32 budget T of progress_remaining = 1 - t / T
+    clip_range: ScheduleParams
+    learning_rate: ScheduleParams
+
+
+# ------------------------------------------------------------------------------------------------
+# 3. Networks: SB3's MlpPolicy with separate pi and vf networks (common/policies.py ActorCriticPolicy)
+# ------------------------------------------------------------------------------------------------
+
+
+def _dense(features: int, fan_in: int, gain: float, ortho_init: bool) -> nn.Dense:
+    """A Linear layer initialised as SB3 does it.
+
+    ortho_init (policies.py ``ActorCriticPolicy._build`` -> ``init_weights``): orthogonal weights
+    with ``gain`` (sqrt(2) hidden, 0.01 policy head, 1 value head), zero biases. Otherwise PyTorch's
+    default ``nn.Linear`` init: kaiming_uniform(a=sqrt(5)) = U(-1/sqrt(fan_in), 1/sqrt(fan_in)) for the
+    weights, and the same bound for the biases.
+    """
+    if ortho_init:
+        return nn.Dense(features, kernel_init=nn.initializers.orthogonal(gain), bias_init=nn.initializers.zeros)
+    bound = 1.0 / math.sqrt(fan_in)
+
+    def bias_init(key: jax.Array, shape: tuple[int, ...], dtype: Any = jnp.float32) -> jax.Array:
+        return jax.random.uniform(key, shape, dtype, -bound, bound)
+
+    return nn.Dense(
+        features, kernel_init=nn.initializers.variance_scaling(1.0 / 3.0, "fan_in", "uniform"), bias_init=bias_init
+    )
+
+
+class ActorCritic(nn.Module):
+    """pi MLP -> action head (logits or Gaussian mean); vf MLP -> value; plus the log_std parameter.
+
+    ``log_std`` is state independent: shape (action_dim,) for DiagGaussian
+    (distributions.py ``DiagGaussianDistribution.proba_distribution_net``) or (latent_dim, action_dim)
+    for gSDE with full_std=True (``StateDependentNoiseDistribution.proba_distribution_net``), filled
+    with log_std_init and never touched by ortho_init (SB3 initialises modules only).
+    """
+
+    config: Config
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array | None, jax.Array]:
+        c = self.config
+        activation = {"tanh": nn.tanh, "relu": nn.relu}[c.activation]
+        latent_pi, fan_in = obs, c.observation_size
+        for width in c.net_arch_pi:
+            latent_pi, fan_in = activation(_dense(width, fan_in, math.sqrt(2), c.ortho_init)(latent_pi)), width
+        head = _dense(c.action_dim, fan_in, 0.01, c.ortho_init)(latent_pi)
+        latent_vf, fan_in = obs, c.observation_size
+        for width in c.net_arch_vf:
+            latent_vf, fan_in = activation(_dense(width, fan_in, math.sqrt(2), c.ortho_init)(latent_vf)), width
+        value = _dense(1, fan_in, 1.0, c.ortho_init)(latent_vf)[..., 0]
+        log_std = None
+        if not c.discrete:
+            shape = (c.net_arch_pi[-1], c.action_dim) if c.use_sde else (c.action_dim,)
+            log_std = self.param("log_std", nn.initializers.constant(c.log_std_init), shape)
+        return latent_pi, head, log_std, value
+
+
+# ------------------------------------------------------------------------------------------------
+# 4. Action distributions (common/distributions.py)
+# ------------------------------------------------------------------------------------------------
+
+GSDE_EPSILON = 1e-6  # StateDependentNoiseDistribution(epsilon=1e-6)
+_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+class Distribution(NamedTuple):
+    """Categorical logits (``scale`` None), or a diagonal Normal(loc, scale)."""
+
+    loc: jax.Array
+    scale: jax.Array | None
+
+
+def distribution(config: Config, latent_pi: jax.Array, head: jax.Array, log_std: jax.Array | None) -> Distribution:
+    """The policy's distribution at these latents (policies.py ``_get_action_dist_from_latent``).
+
+    gSDE: ``variance = (latent_pi ** 2) @ exp(log_std) ** 2`` with the latent detached
+    (learn_features=False), ``scale = sqrt(variance + 1e-6)`` (``proba_distribution``).
+    """
+    if config.discrete:
+        return Distribution(head, None)
+    if config.use_sde:
+        variance = jax.lax.stop_gradient(latent_pi) ** 2 @ jnp.exp(log_std) ** 2
+        return Distribution(head, jnp.sqrt(variance + GSDE_EPSILON))
+    return Distribution(head, jnp.broadcast_to(jnp.exp(log_std), head.shape))
+
+
+def log_prob(dist: Distribution, action: jax.Array) -> jax.Array:
+    """Log-likelihood of ``action``, summed over action dimensions (``sum_independent_dims``)."""
+    if dist.scale is None:
+        log_p = jax.nn.log_softmax(dist.loc)
+        return jnp.take_along_axis(log_p, action[..., None].astype(jnp.int32), axis=-1)[..., 0]
+    z = (action - dist.loc) / dist.scale
+    return jnp.sum(-0.5 * z**2 - jnp.log(dist.scale) - _HALF_LOG_2PI, axis=-1)
+
+
+def entropy(dist: Distribution) -> jax.Array:
+    """Analytic entropy (SB3 has one for all three distributions used here)."""
+    if dist.scale is None:
+        log_p = jax.nn.log_softmax(dist.loc)
+        return -jnp.sum(jnp.exp(log_p) * log_p, axis=-1)
+    return jnp.sum(0.5 + _HALF_LOG_2PI + jnp.log(dist.scale), axis=-1)
+
+
+def mode(dist: Distribution) -> jax.Array:
+    """The deterministic action (``deterministic=True``): argmax of the logits, or the mean."""
+    return jnp.argmax(dist.loc, axis=-1) if dist.scale is None else dist.loc
+
+
+def exploration_matrices(key: jax.Array, log_std: jax.Array, n_envs: int) -> jax.Array:
+    """gSDE's noise weights, one matrix per env: N(0, exp(log_std)) of shape (n_envs, latent, action)
+    (``sample_weights(log_std, batch_size=n_envs)``, called by ``policy.reset_noise(n_envs)``)."""
+    std = jnp.exp(jax.lax.stop_gradient(log_std))
+    return jax.random.normal(key, (n_envs, *log_std.shape)) * std
+
+
+def sample(
+    config: Config, key: jax.Array, dist: Distribution, latent_pi: jax.Array, noise: jax.Array | None
+) -> jax.Array:
+    """A stochastic action. gSDE: ``mean + latent_pi @ exploration_matrix`` of each env
+    (``StateDependentNoiseDistribution.get_noise``: bmm over the per-env matrices), no fresh noise."""
+    if dist.scale is None:
+        return jax.random.categorical(key, dist.loc).astype(jnp.int32)
+    if config.use_sde:
+        return dist.loc + jnp.einsum("el,ela->ea", jax.lax.stop_gradient(latent_pi), noise)
+    return dist.loc + dist.scale * jax.random.normal(key, dist.loc.shape)
+
+
+# ------------------------------------------------------------------------------------------------
+# 5. The loss (ppo/ppo.py PPO.train), for one minibatch
+# ------------------------------------------------------------------------------------------------
+
+
+class Batch(NamedTuple):
+    """A flat rollout buffer (or a minibatch of it)."""
+
+    obs: jax.Array
+    actions: jax.Array
+    old_values: jax.Array
+    old_log_prob: jax.Array
+    advantages: jax.Array
+    returns: jax.Array
+
+
+class LossInfo(NamedTuple):
+    policy_loss: jax.Array
+    value_loss: jax.Array
+    entropy: jax.Array
+    clip_fraction: jax.Array
+    approx_kl: jax.Array
+
+
+def ppo_loss(
+    config: Config, network: ActorCritic, params: Any, batch: Batch, clip_range: jax.Array
+) -> tuple[jax.Array, LossInfo]:
+    """The clipped surrogate objective (Schulman et al. 2017, eq. 7) plus value and entropy terms."""
+    latent_pi, head, log_std, values = network.apply(params, batch.obs)
+    dist = distribution(config, latent_pi, head, log_std)
+    new_log_prob = log_prob(dist, batch.actions)
+
+    advantages = batch.advantages
+    # per-minibatch normalization, skipped for a minibatch of one (SB3 GH #325); torch's std is the
+    # unbiased one (ddof=1)
+    if config.normalize_advantage and config.batch_size > 1:
+        advantages = (advantages - advantages.mean()) / (advantages.std(ddof=1) + 1e-8)
+
+    log_ratio = new_log_prob - batch.old_log_prob
+    ratio = jnp.exp(log_ratio)
+    policy_loss = -jnp.minimum(advantages * ratio, advantages * jnp.clip(ratio, 1 - clip_range, 1 + clip_range)).mean()
+    value_loss = jnp.mean((batch.returns - values) ** 2)  # clip_range_vf=None: no value clipping
+    mean_entropy = entropy(dist).mean()
+    loss = policy_loss - config.ent_coef * mean_entropy + config.vf_coef * value_loss  # entropy_loss = -mean(entropy)
+
+    info = LossInfo(
+        policy_loss=policy_loss,
+        value_loss=value_loss,
+        entropy=mean_entropy,
+        clip_fraction=jnp.mean(jnp.abs(ratio - 1) > clip_range),
+        # http://joschu.net/blog/kl-approx.html, SB3 issue #417
+        approx_kl=jax.lax.stop_gradient(jnp.mean((ratio - 1) - log_ratio)),
+    )
+    return loss, info
+
+
+# ------------------------------------------------------------------------------------------------
+# 6. GAE (buffers.py RolloutBuffer.compute_returns_and_advantage)
+# ------------------------------------------------------------------------------------------------
+
+
+def gae(
+    rewards: jax.Array,
+    values: jax.Array,
+    episode_starts: jax.Array,
+    last_values: jax.Array,
+    last_dones: jax.Array,
+    gamma: float,
+    gae_lambda: float,
+) -> tuple[jax.Array, jax.Array]:
+    """GAE(lambda) advantages and TD(lambda) returns (``returns = advantages + values``).
+
+    Arrays are (n_steps, n_envs). ``episode_starts[t]`` says the observation at t began an episode,
+    so the step t-1 before it was the last of its episode (SB3 stores ``_last_episode_starts``).
+    ``last_dones`` are the dones of the final step, ``last_values`` V(obs after the final step).
+    """
+    next_non_terminal = jnp.concatenate([1.0 - episode_starts[1:], (1.0 - last_dones)[None]]).astype(jnp.float32)
+    next_values = jnp.concatenate([values[1:], last_values[None]])
+    deltas = rewards + gamma * next_values * next_non_terminal - values
+
+    def backward(last_gae_lam: jax.Array, x: tuple[jax.Array, jax.Array]) -> tuple[jax.Array, jax.Array]:
+        delta, non_terminal = x
+        last_gae_lam = delta + gamma * gae_lambda * non_terminal * last_gae_lam
+        return last_gae_lam, last_gae_lam
+
+    _, advantages = jax.lax.scan(backward, jnp.zeros_like(last_values), (deltas, next_non_terminal), reverse=True)
+    return advantages, advantages + values
+
+
+def explained_variance(y_pred: jax.Array, y_true: jax.Array) -> jax.Array:
+    """1 - Var[y - y_pred] / Var[y], NaN when Var[y] = 0 (common/utils.py ``explained_variance``)."""
+    var_y = jnp.var(y_true)
+    return jnp.where(var_y == 0, jnp.nan, 1 - jnp.var(y_true - y_pred) / jnp.where(var_y == 0, 1.0, var_y))
+
+
+# ------------------------------------------------------------------------------------------------
+# 7. One PPO update over a filled buffer: GAE, n_epochs x minibatches, Adam
+# ------------------------------------------------------------------------------------------------
+
+
+def make_optimizer(config: Config) -> optax.GradientTransformation:
+    """Global-norm gradient clipping then Adam(eps=1e-5), SB3's ``clip_grad_norm_`` + ``th.optim.Adam``.
+
+    The learning rate is applied outside (``-lr * update``) because it changes every update.
+    optax's ``scale_by_adam`` is torch's Adam: both divide the bias-corrected first moment by
+    ``sqrt(bias-corrected second moment) + eps`` (eps outside the root; optax's eps_root=0).
+    torch's clip coefficient is ``max_norm / (norm + 1e-6)``, optax's ``max_norm / norm``.
+    """
+    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.scale_by_adam(eps=1e-5))
+
+
+class Learner(NamedTuple):
+    params: Any
+    opt_state: Any
+
+
+class UpdateInfo(NamedTuple):
+    """One updates.csv row (minus update, timestep, fps), as PPO.train logs it."""
+
+    progress_remaining: jax.Array
+    clip_range: jax.Array
+    learning_rate: jax.Array
+    clip_fraction: jax.Array  # mean over every minibatch of every epoch
+    approx_kl: jax.Array  # mean over the minibatches of the last epoch (SB3's approx_kl_divs list)
+    entropy: jax.Array
+    policy_loss: jax.Array
+    value_loss: jax.Array
+    explained_variance: jax.Array
+
+
+class Rollout(NamedTuple):
+    """What a rollout leaves in SB3's RolloutBuffer, arrays (n_steps, n_envs, ...)."""
+
+    obs: jax.Array
+    actions: jax.Array
+    rewards: jax.Array  # normalized when the spec says so, with gamma * V(final obs) added at cuts
+    episode_starts: jax.Array
+    values: jax.Array
+    log_probs: jax.Array
+    last_values: jax.Array  # (n_envs,) V(obs after the last step)
+    last_dones: jax.Array  # (n_envs,)
+
+
+def make_learn(
+    config: Config,
+) -> Callable[[Learner, Rollout, jax.Array, Member, jax.Array], tuple[Learner, UpdateInfo]]:
+    """``learn(learner, rollout, num_timesteps, member, key)``: PPO.train for one filled buffer."""
+    network = ActorCritic(config)
+    optimizer = make_optimizer(config)
+    n_minibatches = config.rollout_size // config.batch_size
+
+    def learn(
+        learner: Learner, rollout: Rollout, num_timesteps: jax.Array, member: Member, key: jax.Array
+    ) -> tuple[Learner, UpdateInfo]:
+        # the schedules see progress_remaining computed after the rollout (on_policy_algorithm.learn)
+        progress_remaining = 1.0 - num_timesteps.astype(jnp.float32) / member.total_timesteps.astype(jnp.float32)
+        clip_range = schedule_value(member.clip_range, progress_remaining)
+        learning_rate = schedule_value(member.learning_rate, progress_remaining)  # _update_learning_rate
+
+        advantages, returns = gae(
+            rollout.rewards,
+            rollout.values,
+            rollout.episode_starts,
+            rollout.last_values,
+            rollout.last_dones,
+            config.gamma,
+            config.gae_lambda,
+        )
+
+        def flat(x: jax.Array) -> jax.Array:
+            return x.reshape((config.rollout_size, *x.shape[2:]))
+
+        buffer = Batch(
+            obs=flat(rollout.obs),
+            actions=flat(rollout.actions),
+            old_values=flat(rollout.values),
+            old_log_prob=flat(rollout.log_probs),
+            advantages=flat(advantages),
+            returns=flat(returns),
+        )
+
+        def minibatch_step(learner: Learner, indices: jax.Array) -> tuple[Learner, LossInfo]:
+            batch = jax.tree.map(lambda x: x[indices], buffer)
+            grads, info = jax.grad(ppo_loss, argnums=2, has_aux=True)(
+                config, network, learner.params, batch, clip_range
+            )
+            updates, opt_state = optimizer.update(grads, learner.opt_state)
+            params = optax.apply_updates(learner.params, jax.tree.map(lambda u: -learning_rate * u, updates))
+            return Learner(params, opt_state), info
+
+        def epoch(learner: Learner, epoch_key: jax.Array) -> tuple[Learner, LossInfo]:
+            # RolloutBuffer.get: a fresh permutation per epoch, split into batch_size chunks
+            permutation = jax.random.permutation(epoch_key, config.rollout_size)
+            return jax.lax.scan(minibatch_step, learner, permutation.reshape(n_minibatches, config.batch_size))
+
+        learner, infos = jax.lax.scan(epoch, learner, jax.random.split(key, config.n_epochs))  # (epochs, minibatches)
+        info = UpdateInfo(
+            progress_remaining=progress_remaining,
+            clip_range=clip_range,
+            learning_rate=learning_rate,
+            clip_fraction=infos.clip_fraction.mean(),
+            approx_kl=infos.approx_kl[-1].mean(),
+            entropy=infos.entropy.mean(),
+            policy_loss=infos.policy_loss.mean(),
+            value_loss=infos.value_loss.mean(),
+            explained_variance=explained_variance(buffer.old_values, buffer.returns),
+        )
+        return learner, info
+
+    return learn
+
+
+def init_learner(config: Config, key: jax.Array) -> Learner:
+    """Fresh network parameters and optimizer state."""
+    params = ActorCritic(config).init(key, jnp.zeros((1, config.observation_size), jnp.float32))
+    return Learner(params, make_optimizer(config).init(params))
+
+
+def params_finite(params: Any) -> jax.Array:
+    """False when any parameter is NaN or infinite (the run is then failed)."""
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)]))
+
+
+# ------------------------------------------------------------------------------------------------
+# 8. The policy step (policies.py ActorCriticPolicy.forward) and evaluation's deterministic action
+# ------------------------------------------------------------------------------------------------
+
+
+def make_act(config: Config) -> Callable[..., tuple[jax.Array, jax.Array, jax.Array, jax.Array]]:
+    """``act(params, obs, noise, key) -> (action, env_action, value, log_prob)``.
+
+    ``env_action`` is the action clipped to the Box bounds (collect_rollouts clips before env.step);
+    the unclipped ``action`` is what the buffer stores and what the log-prob is of.
+    """
+    network = ActorCritic(config)
+
+    def act(params: Any, obs: jax.Array, noise: jax.Array | None, key: jax.Array) -> tuple[jax.Array, ...]:
+        latent_pi, head, log_std, value = network.apply(params, obs)
+        dist = distribution(config, latent_pi, head, log_std)
+        action = sample(config, key, dist, latent_pi, noise)
+        return action, clip_action(config, action), value, log_prob(dist, action)
+
+    return act
+
+
+def clip_action(config: Config, action: jax.Array) -> jax.Array:
+    if config.discrete:
+        return action
+    return jnp.clip(action, jnp.asarray(config.action_low), jnp.asarray(config.action_high))
+
+
+def make_predict(config: Config) -> Callable[[Any, jax.Array], jax.Array]:
+    """``predict(params, normalized_obs) -> env action``, deterministic (policy.predict(deterministic=True)
+    clips a Box action to its bounds too)."""
+    network = ActorCritic(config)
+
+    def predict(params: Any, obs: jax.Array) -> jax.Array:
+        latent_pi, head, log_std, _ = network.apply(params, obs)
+        return clip_action(config, mode(distribution(config, latent_pi, head, log_std)))
+
+    return predict
+
+
+def make_value(config: Config) -> Callable[[Any, jax.Array], jax.Array]:
+    """``value(params, normalized_obs) -> V`` (policy.predict_values)."""
+    network = ActorCritic(config)
+    return lambda params, obs: network.apply(params, obs)[3]
+
+
+# ------------------------------------------------------------------------------------------------
+# 9. The compiled path: rollout on a JAX env (on_policy_algorithm.collect_rollouts), whole updates
+# ------------------------------------------------------------------------------------------------
+
+
+class RunnerState(NamedTuple):
+    """Everything a run carries from one update to the next."""
+
+    learner: Learner
+    env_state: Any  # (n_envs, ...) JAX env states
+    last_obs: jax.Array  # (n_envs, obs) as the policy sees it (normalized with the stats of its step)
+    episode_starts: jax.Array  # (n_envs,) bool, SB3's _last_episode_starts
+    norm: vecnorm.Normalizer  # VecNormalize statistics (normalize.py)
+    episode_return: jax.Array  # (n_envs,) raw return of the running episode (Monitor)
+    episode_length: jax.Array  # (n_envs,) int32
+    num_timesteps: jax.Array  # int32 global env steps
+    key: jax.Array
+
+
+class Episodes(NamedTuple):
+    """Per step of a rollout (n_steps, n_envs): the Monitor's view (raw rewards)."""
+
+    done: jax.Array
+    returns: jax.Array
+    lengths: jax.Array
+
+
+class UpdateOutput(NamedTuple):
+    """What the host gets after each update."""
+
+    info: UpdateInfo
+    episodes: Episodes
+    normalizers: vecnorm.Normalizer | None  # after each step (n_steps, ...), for evaluation; None if obs are raw
+    finite: jax.Array  # parameters finite after the update
+
+
+class Program(NamedTuple):
+    """``make_train``'s functions (pure, jittable, vmappable over ``Member``)."""
+
+    init: Callable[[Member], RunnerState]
+    update: Callable[[RunnerState, Member], tuple[RunnerState, UpdateOutput]]
+    evaluate: Callable[[Any, Any, jax.Array], tuple[jax.Array, jax.Array]]
+    train: Callable[[Member, int], tuple[RunnerState, UpdateOutput]]
+
+
+def make_train(config: Config, env: Any, eval_episodes: int = 5) -> Program:
+    """PPO on a JAX environment (``clipdecay.engines.jax.envs.JaxEnv``, single env with auto-reset).
+
+    ``train(member, n_updates)`` runs the updates as one ``lax.scan`` (PureJaxRL's shape; jit it with
+    ``static_argnums=1`` and ``n_updates = config.n_updates(total_timesteps)``).
+    The engine instead jits ``update`` and calls it from a thin Python loop, so that every update's
+    row and episodes reach the run files while training runs (docs/jax_engine.md says why).
+    """
+    act = make_act(config)
+    value_fn = make_value(config)
+    predict = make_predict(config)
+    learn = make_learn(config)
+
+    def init(member: Member) -> RunnerState:
+        key, init_key, reset_key = jax.random.split(member.key, 3)
+        env_state, obs = jax.vmap(env.reset)(jax.random.split(reset_key, config.n_envs))
+        norm = vecnorm.init_normalizer(config.observation_size, config.n_envs)
+        if config.normalize_obs:  # VecNormalize.reset: the first observations update the statistics too
+            norm = vecnorm.update_obs(norm, obs)
+            obs = vecnorm.normalize_obs(norm, obs)
+        return RunnerState(
+            learner=init_learner(config, init_key),
+            env_state=env_state,
+            last_obs=obs,
+            episode_starts=jnp.ones(config.n_envs, bool),
+            norm=norm,
+            episode_return=jnp.zeros(config.n_envs, jnp.float32),
+            episode_length=jnp.zeros(config.n_envs, jnp.int32),
+            num_timesteps=jnp.int32(0),
+            key=key,
+        )
+
+    def update(runner: RunnerState, member: Member) -> tuple[RunnerState, UpdateOutput]:
+        key, noise_key, rollout_key, learn_key = jax.random.split(runner.key, 4)
+        params = runner.learner.params
+        noise = None
+        if config.use_sde:  # policy.reset_noise(n_envs) at the start of collect_rollouts
+            noise = exploration_matrices(noise_key, params["params"]["log_std"], config.n_envs)
+
+        def env_step(carry: tuple, x: tuple[jax.Array, jax.Array]) -> tuple[tuple, tuple]:
+            env_state, last_obs, episode_starts, norm, ep_return, ep_length, noise = carry
+            step_index, step_key = x
+            act_key, env_key, resample_key = jax.random.split(step_key, 3)
+            if config.use_sde and config.sde_sample_freq > 0:  # a new matrix every sde_sample_freq steps
+                noise = jax.lax.cond(
+                    (step_index % config.sde_sample_freq == 0) & (step_index > 0),
+                    lambda: exploration_matrices(resample_key, params["params"]["log_std"], config.n_envs),
+                    lambda: noise,
+                )
+            action, env_action, value, action_log_prob = act(params, last_obs, noise, act_key)
+            out = jax.vmap(env.step)(jax.random.split(env_key, config.n_envs), env_state, env_action)
+            done = out.terminated | out.truncated
+
+            # Monitor: raw rewards, one row per finished episode
+            ep_return = ep_return + out.reward
+            ep_length = ep_length + 1
+            episodes = Episodes(done, ep_return, ep_length)
+            ep_return = jnp.where(done, 0.0, ep_return)
+            ep_length = jnp.where(done, 0, ep_length)
+
+            # VecNormalize.step_wait: update stats with the new obs, normalize obs and final obs, scale reward
+            obs, final_obs, reward = out.obs, out.final_obs, out.reward
+            if config.normalize_obs:
+                norm = vecnorm.update_obs(norm, obs)
+                obs, final_obs = vecnorm.normalize_obs(norm, obs), vecnorm.normalize_obs(norm, final_obs)
+            if config.normalize_reward:
+                norm, reward = vecnorm.update_and_normalize_reward(norm, reward, done, config.gamma)
+            if config.bootstrap_timeouts:
+                # collect_rollouts (SB3 GH #633): at a time-limit cut, bootstrap with V(terminal obs)
+                cut = out.truncated & ~out.terminated
+                reward = reward + jnp.where(cut, config.gamma * value_fn(params, final_obs), 0.0)
+            transition = (last_obs, action, reward, episode_starts, value, action_log_prob)
+            step_norm = norm if config.normalize_obs else None
+            return (out.state, obs, done, norm, ep_return, ep_length, noise), (transition, episodes, step_norm)
+
+        r = runner
+        carry = (r.env_state, r.last_obs, r.episode_starts, r.norm, r.episode_return, r.episode_length, noise)
+        xs = (jnp.arange(config.n_steps), jax.random.split(rollout_key, config.n_steps))
+        carry, (transitions, episodes, normalizers) = jax.lax.scan(env_step, carry, xs)
+        env_state, last_obs, last_dones, norm, ep_return, ep_length, _ = carry
+        obs, actions, rewards, episode_starts, values, log_probs = transitions
+        rollout = Rollout(
+            obs=obs,
+            actions=actions,
+            rewards=rewards,
+            episode_starts=episode_starts,
+            values=values,
+            log_probs=log_probs,
+            last_values=value_fn(params, last_obs),
+            last_dones=last_dones,
+        )
+        num_timesteps = runner.num_timesteps + config.rollout_size
+        learner, info = learn(runner.learner, rollout, num_timesteps, member, learn_key)
+        runner = RunnerState(
+            learner=learner,
+            env_state=env_state,
+            last_obs=last_obs,
+            episode_starts=last_dones,
+            norm=norm,
+            episode_return=ep_return,
+            episode_length=ep_length,
+            num_timesteps=num_timesteps,
+            key=key,
+        )
+        return runner, UpdateOutput(info, episodes, normalizers, params_finite(learner.params))
+
+    def evaluate(params: Any, norm: vecnorm.Normalizer | None, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """rl-zoo3's EvalCallback (``evaluate_policy``): ``eval_episodes`` deterministic episodes on one
+        env, observations normalized with the training statistics (frozen), raw rewards.
+        ``key`` is the evaluation's own stream: evaluation never draws from training's."""
+        reset_key, key = jax.random.split(key)
+        env_state, obs = env.reset(reset_key)
+
+        def cond(carry: tuple) -> jax.Array:
+            return carry[4] < eval_episodes
+
+        def body(carry: tuple) -> tuple:
+            env_state, obs, ep_return, ep_length, count, returns, lengths, key = carry
+            key, step_key = jax.random.split(key)
+            normalized = vecnorm.normalize_obs(norm, obs) if config.normalize_obs else obs
+            out = env.step(step_key, env_state, predict(params, normalized))
+            ep_return, ep_length = ep_return + out.reward, ep_length + 1
+            done = out.terminated | out.truncated
+            returns = jnp.where(done, returns.at[count].set(ep_return), returns)
+            lengths = jnp.where(done, lengths.at[count].set(ep_length), lengths)
+            return (
+                out.state,
+                out.obs,
+                jnp.where(done, 0.0, ep_return),
+                jnp.where(done, 0, ep_length),
+                count + done.astype(jnp.int32),
+                returns,
+                lengths,
+                key,
+            )
+
+        zeros = jnp.zeros(eval_episodes, jnp.float32)
+        carry = (env_state, obs, jnp.float32(0), jnp.int32(0), jnp.int32(0), zeros, zeros.astype(jnp.int32), key)
+        carry = jax.lax.while_loop(cond, body, carry)
+        return carry[5], carry[6]
+
+    def train(member: Member, n_updates: int) -> tuple[RunnerState, UpdateOutput]:
+        return jax.lax.scan(lambda runner, _: update(runner, member), init(member), None, n_updates)
+
+    return Program(init=init, update=update, evaluate=evaluate, train=train)

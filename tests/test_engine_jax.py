@@ -1,0 +1,358 @@
+"""The jax engine: its math against direct loops and SB3, its run directories, determinism, groups, learning."""
+
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from clipdecay import rundir
+from clipdecay.analysis.load import load_run_dir
+from clipdecay.cli import main
+from clipdecay.engines.jax import check_spec, ppo, train, train_group
+from clipdecay.spec import load_suite
+
+# --- the algorithm's pieces ----------------------------------------------------------------------
+
+
+def small_config(**changes) -> ppo.Config:
+    fields = dict(
+        observation_size=3,
+        discrete=True,
+        action_dim=2,
+        action_low=(),
+        action_high=(),
+        n_envs=2,
+        n_steps=3,
+        batch_size=6,
+        n_epochs=1,
+        gamma=0.99,
+        gae_lambda=0.95,
+        ent_coef=0.01,
+        vf_coef=0.5,
+        max_grad_norm=0.5,
+        normalize_advantage=True,
+        use_sde=False,
+        sde_sample_freq=-1,
+        net_arch_pi=(4,),
+        net_arch_vf=(4,),
+        activation="tanh",
+        ortho_init=True,
+        log_std_init=0.0,
+        normalize_obs=False,
+        normalize_reward=False,
+        bootstrap_timeouts=True,
+    )
+    return ppo.Config(**{**fields, **changes})
+
+
+@pytest.mark.parametrize("clip_range", [0.05, 0.2])
+@pytest.mark.parametrize("normalize_advantage", [True, False])
+def test_clipped_surrogate_against_a_loop(clip_range, normalize_advantage) -> None:
+    config = small_config(normalize_advantage=normalize_advantage)
+    network = ppo.ActorCritic(config)
+    params = network.init(jax.random.PRNGKey(0), jnp.zeros((1, 3)))
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(6, 3)).astype(np.float32)
+    actions = np.array([0, 1, 1, 0, 1, 0], np.int32)
+    old_log_prob = np.log(rng.uniform(0.2, 0.8, size=6)).astype(np.float32)
+    advantages = rng.normal(size=6).astype(np.float32)
+    returns = rng.normal(size=6).astype(np.float32)
+    batch = ppo.Batch(obs, actions, np.zeros(6, np.float32), old_log_prob, advantages, returns)
+    loss, info = ppo.ppo_loss(config, network, params, batch, jnp.float32(clip_range))
+
+    latent, logits, _, values = (
+        np.asarray(x, np.float64) if x is not None else None for x in network.apply(params, obs)
+    )
+    adv = advantages.astype(np.float64)
+    if normalize_advantage:
+        adv = (adv - adv.mean()) / (adv.std(ddof=1) + 1e-8)
+    surrogate, clipped, kl, entropies = [], [], [], []
+    for i in range(6):
+        log_p = logits[i] - math.log(sum(math.exp(v) for v in logits[i]))
+        ratio = math.exp(log_p[actions[i]] - old_log_prob[i])
+        surrogate.append(min(adv[i] * ratio, adv[i] * min(max(ratio, 1 - clip_range), 1 + clip_range)))
+        clipped.append(abs(ratio - 1) > clip_range)
+        kl.append((ratio - 1) - math.log(ratio))
+        entropies.append(-sum(math.exp(v) * v for v in log_p))
+    policy_loss = -np.mean(surrogate)
+    value_loss = np.mean((returns - values) ** 2)
+    assert float(info.policy_loss) == pytest.approx(policy_loss, rel=1e-5, abs=1e-7)
+    assert float(info.clip_fraction) == pytest.approx(np.mean(clipped))
+    assert float(info.approx_kl) == pytest.approx(np.mean(kl), rel=1e-4, abs=1e-8)
+    assert float(info.value_loss) == pytest.approx(value_loss, rel=1e-5)
+    assert float(info.entropy) == pytest.approx(np.mean(entropies), rel=1e-5)
+    assert float(loss) == pytest.approx(policy_loss - 0.01 * np.mean(entropies) + 0.5 * value_loss, rel=1e-5)
+
+
+def gae_loop(rewards, values, episode_starts, last_values, last_dones, gamma, lam):
+    """GAE written out step by step: a step whose next observation starts an episode ends the chain."""
+    n_steps, n_envs = rewards.shape
+    advantages = np.zeros_like(rewards, dtype=np.float64)
+    for env in range(n_envs):
+        running = 0.0
+        for t in reversed(range(n_steps)):
+            ends = last_dones[env] if t == n_steps - 1 else episode_starts[t + 1, env]
+            next_value = last_values[env] if t == n_steps - 1 else values[t + 1, env]
+            delta = rewards[t, env] + (0.0 if ends else gamma * next_value) - values[t, env]
+            running = delta + (0.0 if ends else gamma * lam * running)
+            advantages[t, env] = running
+    return advantages, advantages + values
+
+
+def gae_case(bootstrap: bool, seed: int = 0):
+    """Rollout numbers with terminations and time-limit cuts; at a cut the reward gets gamma * V(final obs)
+    when bootstrapping (collect_rollouts), and the cut is terminal either way for GAE."""
+    rng = np.random.default_rng(seed)
+    n_steps, n_envs, gamma = 7, 3, 0.9
+    raw = rng.normal(size=(n_steps, n_envs)).astype(np.float32)
+    values = rng.normal(size=(n_steps, n_envs)).astype(np.float32)
+    dones = rng.uniform(size=(n_steps, n_envs)) < 0.3
+    cut = dones & (rng.uniform(size=(n_steps, n_envs)) < 0.5)
+    final_values = rng.normal(size=(n_steps, n_envs)).astype(np.float32)
+    rewards = raw + (gamma * final_values * cut if bootstrap else 0.0)
+    episode_starts = np.concatenate([np.ones((1, n_envs), bool), dones[:-1]]).astype(np.float32)
+    last_values = rng.normal(size=n_envs).astype(np.float32)
+    return rewards.astype(np.float32), values, episode_starts, last_values, dones[-1].astype(np.float32), gamma
+
+
+@pytest.mark.parametrize("bootstrap", [True, False])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_gae_against_a_loop_and_sb3(bootstrap, seed) -> None:
+    from gymnasium import spaces
+    from stable_baselines3.common.buffers import RolloutBuffer
+
+    rewards, values, starts, last_values, last_dones, gamma = gae_case(bootstrap, seed)
+    advantages, returns = ppo.gae(rewards, values, starts, last_values, last_dones, gamma, 0.8)
+    expected_adv, expected_ret = gae_loop(rewards, values, starts, last_values, last_dones, gamma, 0.8)
+    np.testing.assert_allclose(advantages, expected_adv, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(returns, expected_ret, rtol=1e-5, atol=1e-5)
+
+    n_steps, n_envs = rewards.shape
+    buffer = RolloutBuffer(
+        n_steps, spaces.Box(-1, 1, (1,)), spaces.Discrete(2), n_envs=n_envs, gamma=gamma, gae_lambda=0.8
+    )
+    for t in range(n_steps):
+        buffer.add(
+            np.zeros((n_envs, 1), np.float32),
+            np.zeros((n_envs, 1)),
+            rewards[t],
+            starts[t],
+            torch.tensor(values[t]),
+            torch.zeros(n_envs),
+        )
+    buffer.compute_returns_and_advantage(torch.tensor(last_values), last_dones.astype(bool))
+    np.testing.assert_allclose(advantages, buffer.advantages, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(returns, buffer.returns, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("kind", ["gsde", "gaussian", "categorical"])
+def test_distributions_against_sb3(kind) -> None:
+    from stable_baselines3.common.distributions import (
+        CategoricalDistribution,
+        DiagGaussianDistribution,
+        StateDependentNoiseDistribution,
+    )
+
+    rng = np.random.default_rng(2)
+    latent_dim, action_dim, n = 5, 3, 4
+    latent = rng.normal(size=(n, latent_dim)).astype(np.float32)
+    head = rng.normal(size=(n, action_dim)).astype(np.float32)
+    config = small_config(discrete=kind == "categorical", use_sde=kind == "gsde", action_dim=action_dim)
+    if kind == "gsde":
+        log_std = rng.normal(scale=0.5, size=(latent_dim, action_dim)).astype(np.float32)
+        sb3 = StateDependentNoiseDistribution(action_dim, full_std=True, use_expln=False, learn_features=False)
+        sb3.proba_distribution_net(latent_dim, log_std_init=0.0)
+        sb3.proba_distribution(torch.tensor(head), torch.tensor(log_std), torch.tensor(latent))
+        matrices = rng.normal(size=(n, latent_dim, action_dim)).astype(np.float32)
+        sb3.exploration_matrices = torch.tensor(matrices)  # one matrix per env, as reset_noise(n_envs) makes
+        actions = sb3.sample().numpy()
+        ours = ppo.distribution(config, latent, head, log_std)
+        np.testing.assert_allclose(
+            ppo.sample(config, jax.random.PRNGKey(0), ours, latent, matrices), actions, rtol=1e-5, atol=1e-5
+        )
+    elif kind == "gaussian":
+        log_std = rng.normal(scale=0.5, size=action_dim).astype(np.float32)
+        sb3 = DiagGaussianDistribution(action_dim).proba_distribution(torch.tensor(head), torch.tensor(log_std))
+        actions = sb3.sample().numpy()
+        ours = ppo.distribution(config, latent, head, log_std)
+    else:
+        sb3 = CategoricalDistribution(action_dim).proba_distribution(torch.tensor(head))
+        actions = sb3.sample().numpy()
+        ours = ppo.distribution(config, latent, head, None)
+    np.testing.assert_allclose(
+        ppo.log_prob(ours, actions), sb3.log_prob(torch.tensor(actions)).numpy(), rtol=1e-5, atol=1e-5
+    )
+    np.testing.assert_allclose(ppo.entropy(ours), sb3.entropy().numpy(), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(ppo.mode(ours), sb3.mode().numpy(), rtol=1e-6)
+
+
+def test_schedules_in_jax_match_the_schedule_classes() -> None:
+    from clipdecay.schedules import ConstantClip, ExponentialClip, LinearClip
+
+    for schedule in (ConstantClip(0.2), LinearClip(0.3), ExponentialClip(0.4, alpha=0.95)):
+        for p in (1.0, 0.5, 0.01, -0.002):
+            value = float(ppo.schedule_value(ppo.schedule_params(schedule), jnp.float32(p)))
+            assert value == pytest.approx(schedule(p), rel=1e-5, abs=1e-7)
+
+
+# --- run directories ----------------------------------------------------------------------------
+
+
+def jax_spec(env_id: str, schedule: str = "linear", seed: int = 0, **overrides):
+    return load_suite("paper").spec(env_id, schedule, seed, overrides, engine="jax")
+
+
+CARTPOLE = {"total_timesteps": 4096, "eval_freq": 1024, "eval_episodes": 2}
+SMOKE = {
+    "CartPole-v1": CARTPOLE,
+    "Pendulum-v0": {"n_steps": 128, "total_timesteps": 2048, "eval_freq": 1024, "eval_episodes": 1},
+    "HopperBulletEnv-v0": {"n_steps": 32, "n_epochs": 2, "total_timesteps": 1024, "eval_freq": 512, "eval_episodes": 1},
+}
+
+
+def check_run_dir(directory, spec) -> pd.DataFrame:
+    result = rundir.read_result(directory)
+    assert result["status"] == "done", result
+    rollout = spec.n_steps * spec.n_envs
+    updates = rundir.read_updates(directory)
+    assert tuple(updates.columns) == rundir.UPDATE_COLUMNS
+    n = -(-spec.total_timesteps // rollout)
+    assert list(updates["update"]) == list(range(1, n + 1))
+    assert list(updates["timestep"]) == [rollout * k for k in range(1, n + 1)]
+    progress = 1 - updates["timestep"] / spec.total_timesteps
+    np.testing.assert_allclose(updates["progress_remaining"], progress, rtol=1e-6)
+    schedule = spec.clip_schedule()
+    np.testing.assert_allclose(updates["clip_range"], [schedule(p) for p in progress], rtol=1e-5, atol=1e-7)
+    assert updates["clip_fraction"].between(0, 1).all()
+    monitor = rundir.read_monitor(directory)
+    assert list(monitor.columns) == ["r", "l", "t", "timestep", "env"]
+    assert monitor["timestep"].max() <= result["total_timesteps"] == n * rollout
+    assert set(monitor["env"]) <= set(range(spec.n_envs)) and len(monitor) == result["episodes"]
+    assert result["mean_all"] == pytest.approx(monitor["r"].mean())
+    assert result["last100"] == pytest.approx(monitor["r"].iloc[-100:].mean())
+    evaluations = rundir.read_evaluations(directory)
+    every = max(spec.eval_freq // spec.n_envs, 1) * spec.n_envs
+    expected = [t for t in range(every, n * rollout + 1, every) for _ in range(spec.eval_episodes)]
+    assert list(evaluations["timestep"]) == expected
+    stored = json.loads((directory / "spec.json").read_text())
+    assert stored["spec"] == spec.to_json()
+    assert {"python", "clipdecay", "jax", "jaxlib", "gymnax", "optax", "flax", "gymnasium", "numpy"} <= set(
+        stored["versions"]
+    )
+    run = load_run_dir(directory)  # the analysis reads it as it reads sb3 runs
+    assert run.engine == "jax" and run.env_id == spec.env_id and len(run.episodes) == len(monitor)
+    return monitor
+
+
+@pytest.mark.parametrize("env_id", list(SMOKE))
+def test_smoke_writes_a_complete_run_directory(tmp_path, env_id) -> None:
+    spec = jax_spec(env_id, "exponential", **SMOKE[env_id])
+    directory = spec.run_dir(tmp_path)
+    train(spec, directory)
+    monitor = check_run_dir(directory, spec)
+    if env_id == "CartPole-v1":
+        assert (monitor["r"] == monitor["l"]).all()
+    if env_id == "Pendulum-v0":
+        assert (monitor["l"] == 200).all()
+
+
+def test_same_seed_same_numbers_other_seed_other_numbers(tmp_path) -> None:
+    spec = jax_spec("CartPole-v1", seed=3, **CARTPOLE)
+    train(spec, tmp_path / "a")
+    train(spec, tmp_path / "b")
+    train(spec.model_copy(update={"seed": 4}), tmp_path / "c")
+    columns = ["r", "l", "timestep", "env"]
+    a, b, c = (rundir.read_monitor(tmp_path / name)[columns] for name in "abc")
+    pd.testing.assert_frame_equal(a, b)
+    assert not a.equals(c)
+    same = [col for col in rundir.UPDATE_COLUMNS if col != "fps"]
+    pd.testing.assert_frame_equal(rundir.read_updates(tmp_path / "a")[same], rundir.read_updates(tmp_path / "b")[same])
+    pd.testing.assert_frame_equal(rundir.read_evaluations(tmp_path / "a"), rundir.read_evaluations(tmp_path / "b"))
+
+
+def test_evaluation_never_changes_training(tmp_path) -> None:
+    with_eval = jax_spec("CartPole-v1", **CARTPOLE)
+    train(with_eval, tmp_path / "eval")
+    train(with_eval.model_copy(update={"eval_freq": 0}), tmp_path / "plain")
+    columns = ["r", "l", "timestep", "env"]
+    pd.testing.assert_frame_equal(
+        rundir.read_monitor(tmp_path / "eval")[columns], rundir.read_monitor(tmp_path / "plain")[columns]
+    )
+    assert rundir.read_evaluations(tmp_path / "plain") is None
+
+
+def test_group_members_equal_single_runs(tmp_path) -> None:
+    specs = [
+        jax_spec("CartPole-v1", schedule, seed, **CARTPOLE) for schedule in ("linear", "constant") for seed in (0, 1)
+    ]
+    rows = []
+    train_group(specs, [tmp_path / "group" / f"{s.schedule}_{s.seed}" for s in specs], progress=rows.append)
+    assert len(rows) == 16 and rows[-1]["members"] == 4 and rows[-1]["timestep"] == 4096
+    assert rows[-1]["total_timesteps"] == 4096 and rows[-1]["fps"] > 0
+    columns = ["r", "l", "timestep", "env"]
+    for spec in specs:
+        name = f"{spec.schedule}_{spec.seed}"
+        train(spec, tmp_path / "single" / name)
+        check_run_dir(tmp_path / "group" / name, spec)
+        group, single = (rundir.read_monitor(tmp_path / kind / name)[columns] for kind in ("group", "single"))
+        pd.testing.assert_frame_equal(group, single)
+        assert rundir.read_updates(tmp_path / "group" / name)["clip_range"].iloc[-1] == pytest.approx(
+            spec.clip_schedule()(0.0), abs=1e-7
+        )
+
+
+def test_group_rejects_members_that_differ_in_more_than_seed_and_schedule(tmp_path) -> None:
+    a = jax_spec("CartPole-v1", **CARTPOLE)
+    b = a.with_overrides({"n_epochs": 3})
+    with pytest.raises(ValueError, match="n_epochs"):
+        train_group([a, b], [tmp_path / "a", tmp_path / "b"])
+    assert not (tmp_path / "a").exists()  # checked before any work
+
+
+@pytest.mark.parametrize(
+    ("overrides", "field"),
+    [({"batch_size": 100}, "batch_size"), ({"use_sde": True}, "use_sde"), ({"clip_range.initial": 1e39}, "clip_range")],
+)
+def test_fields_the_engine_cannot_honour_are_named(overrides, field) -> None:
+    with pytest.raises(ValueError, match=field):
+        check_spec(jax_spec("CartPole-v1", **overrides))
+
+
+def test_other_engines_and_tensorboard_are_refused(tmp_path) -> None:
+    with pytest.raises(ValueError, match="engine"):
+        check_spec(load_suite("paper").spec("CartPole-v1", "linear", 0))
+    with pytest.raises(ValueError, match="tensorboard_log"):
+        train(jax_spec("CartPole-v1", **CARTPOLE), tmp_path, tensorboard_log="tb")
+
+
+def test_cli_trains_with_the_jax_engine(tmp_path) -> None:
+    args = ["train", "--engine", "jax", "--env", "CartPole-v1", "--schedule", "linear", "--seed", "0"]
+    assert main([*args, "--timesteps", "4096", "--quiet", "--out", str(tmp_path)]) == 0
+    assert rundir.is_done(tmp_path / "paper" / "jax" / "CartPole-v1" / "linear" / "seed_0")
+
+
+def test_cartpole_learns(tmp_path) -> None:
+    # the paper's CartPole settings with half the budget; a random policy averages about 22
+    spec = jax_spec("CartPole-v1", "linear", 0, total_timesteps=50_000, eval_freq=0)
+    train(spec, tmp_path)
+    assert rundir.read_result(tmp_path)["last100"] > 150
+
+
+def test_an_error_that_stops_a_group_fails_every_member(tmp_path) -> None:
+    specs = [jax_spec("CartPole-v1", "linear", seed, **CARTPOLE) for seed in (0, 1)]
+
+    def progress(row) -> None:
+        if row["update"] == 2:
+            raise RuntimeError("stopped by the progress callback")
+
+    with pytest.raises(RuntimeError, match="stopped"):
+        train_group(specs, [tmp_path / "0", tmp_path / "1"], progress=progress)
+    for seed in "01":
+        result = rundir.read_result(tmp_path / seed)
+        assert result["status"] == "failed" and "stopped by the progress callback" in result["error"]
+        assert len(rundir.read_updates(tmp_path / seed)) == 2  # what was logged stays
