@@ -31,6 +31,11 @@ from clipdecay.engines.jax.files import RunFiles
 from clipdecay.envs import check_env_id
 from clipdecay.spec import RunSpec
 
+# XLA's CPU client can hang for good in asynchronous dispatch (jax-ml/jax#25861; seen here with
+# jaxlib 0.10.2 on 2 cores: an update whose result never became ready, the CPU idle). Synchronous
+# dispatch costs this engine nothing that matters: every update's outputs are read right away.
+jax.config.update("jax_cpu_enable_async_dispatch", False)
+
 ProgressFn = Callable[[dict[str, Any]], None]
 """Called after every update: ``train`` with the updates.csv row plus ``total_timesteps`` and ``last100``;
 ``train_group`` with ``update, timestep, total_timesteps, members, fps`` (per member)."""
@@ -290,18 +295,10 @@ def _train_compiled(specs: list[RunSpec], files: list[RunFiles], on_update: Call
     eval_every = max(spec.eval_freq // spec.n_envs, 1) if spec.eval_freq > 0 else 0
 
     alive = [True] * len(specs)
-    n_updates = config.n_updates(spec.total_timesteps)
     started = time.time()
-    params = runner.learner.params  # the policy of the rollout in flight, for its evaluations
-    runner, out = update(runner, members)
-    for index in range(n_updates):
-        # dispatch the next update before reading this one (JAX runs it asynchronously): its compute
-        # overlaps the writing of this update's files. Its inputs are made ready first: a computation
-        # queued on XLA's CPU client while the one it depends on still runs was seen to hang for good
-        # (jaxlib 0.10.2, 2 cores), so at most one update is ever in flight.
-        jax.block_until_ready(runner)
-        next_params = runner.learner.params
-        pending = update(runner, members) if index + 1 < n_updates else None
+    for index in range(config.n_updates(spec.total_timesteps)):
+        params = runner.learner.params  # the policy of this update's rollout, for its evaluations
+        runner, out = update(runner, members)
         out = jax.device_get(out)
         start_step = index * config.rollout_size
         timestep = start_step + config.rollout_size
@@ -336,9 +333,8 @@ def _train_compiled(specs: list[RunSpec], files: list[RunFiles], on_update: Call
                         member_files.evaluation(int(calls[step]) * config.n_envs, returns[m], lengths[m])
         if on_update is not None and rows:
             on_update(rows, [f for f, a in zip(files, alive, strict=True) if a], sum(alive))
-        if pending is None or not any(alive):
+        if not any(alive):
             break
-        (runner, out), params = pending, next_params
     for m, member_files in enumerate(files):
         if alive[m]:
             member_files.done()
