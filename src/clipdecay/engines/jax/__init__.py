@@ -22,19 +22,21 @@ from pathlib import Path
 from typing import Any
 
 import jax
-import jax.numpy as jnp
-import numpy as np
-
-from clipdecay.engines.jax import ppo
-from clipdecay.engines.jax.envs import is_jax_env, make_jax_env
-from clipdecay.engines.jax.files import RunFiles
-from clipdecay.envs import check_env_id
-from clipdecay.spec import RunSpec
 
 # XLA's CPU client can hang for good in asynchronous dispatch (jax-ml/jax#25861; seen here with
-# jaxlib 0.10.2 on 2 cores: an update whose result never became ready, the CPU idle). Synchronous
+# jaxlib 0.10.2 on 2 cores: an update whose result never became ready, the CPU idle). The flag is
+# read when the CPU client is made, so it is set before anything here touches a device. Synchronous
 # dispatch costs this engine nothing that matters: every update's outputs are read right away.
 jax.config.update("jax_cpu_enable_async_dispatch", False)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from clipdecay.engines.jax import ppo  # noqa: E402
+from clipdecay.engines.jax.envs import is_jax_env, make_jax_env  # noqa: E402
+from clipdecay.engines.jax.files import RunFiles  # noqa: E402
+from clipdecay.envs import check_env_id  # noqa: E402
+from clipdecay.spec import RunSpec  # noqa: E402
 
 ProgressFn = Callable[[dict[str, Any]], None]
 """Called after every update: ``train`` with the updates.csv row plus ``total_timesteps`` and ``last100``;
