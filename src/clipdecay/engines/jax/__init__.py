@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import operator
+import os
 import platform
 import time
 from collections.abc import Callable, Sequence
@@ -21,14 +22,14 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-import jax
+# XLA's CPU Eigen thread pool can wedge for good on these vmapped programs: an update whose result
+# never becomes ready, every thread idle (seen here in the tests and benchmarks with jaxlib 0.10.2, in
+# asynchronous and synchronous dispatch alike; the same as PyAutoLabs/PyAutoFit#1530, where this flag
+# avoids it). XLA reads XLA_FLAGS when it makes its CPU client, so this comes before any jax import.
+if "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_cpu_multi_thread_eigen=false".strip()
 
-# XLA's CPU client can hang for good in asynchronous dispatch (jax-ml/jax#25861; seen here with
-# jaxlib 0.10.2 on 2 cores: an update whose result never became ready, the CPU idle). The flag is
-# read when the CPU client is made, so it is set before anything here touches a device. Synchronous
-# dispatch costs this engine nothing that matters: every update's outputs are read right away.
-jax.config.update("jax_cpu_enable_async_dispatch", False)
-
+import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
