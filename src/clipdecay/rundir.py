@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import shutil
 import tempfile
 from collections.abc import Mapping, Sequence
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -93,6 +95,17 @@ def read_json(path: Path) -> dict[str, Any]:
 def write_spec(run_dir: Path, spec: Mapping[str, Any], versions: Mapping[str, str]) -> None:
     """Write ``spec.json``: the fully resolved spec (a JSON-able mapping) and library versions."""
     write_json(Path(run_dir) / SPEC_FILE, {"spec": dict(spec), "versions": dict(versions)})
+
+
+def library_versions(packages: Sequence[str]) -> dict[str, str]:
+    """Versions of python and of ``packages`` (as installed), for ``spec.json``'s ``versions``."""
+    versions = {"python": platform.python_version()}
+    for name in packages:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
 
 
 def read_spec(run_dir: Path) -> dict[str, Any]:

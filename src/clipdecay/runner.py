@@ -40,15 +40,12 @@ from pathlib import Path
 from typing import Any
 
 from clipdecay import rundir
-from clipdecay.engines import get_train, get_train_group
+from clipdecay.engines import GROUP_VARYING_FIELDS, get_train, get_train_group
 from clipdecay.spec import RunSpec
 
 EXECUTORS = ("local", "ray")
 RAY_MAX_RETRIES = 3
 """Ray re-runs a task whose worker process or node died this many times before it counts as failed."""
-
-GROUP_VARYING_FIELDS = ("seed", "schedule", "clip_range")
-"""The fields in which the members of one ``train_group`` job may differ."""
 
 
 @dataclass(frozen=True)

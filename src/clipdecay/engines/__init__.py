@@ -11,6 +11,9 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
+GROUP_VARYING_FIELDS = ("seed", "schedule", "clip_range")
+"""The only fields in which the members of one ``train_group`` call may differ."""
+
 ENGINE_MODULES = {"sb3": "clipdecay.engines.sb3", "jax": "clipdecay.engines.jax"}
 
 

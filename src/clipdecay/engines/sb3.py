@@ -15,11 +15,9 @@ is added through callbacks, so the algorithm is SB3's own, untouched:
 
 from __future__ import annotations
 
-import platform
 import time
 import traceback
 from collections.abc import Callable
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -42,13 +40,7 @@ _VERSIONED = ("clipdecay", "stable-baselines3", "sb3-contrib", "torch", "gymnasi
 
 def library_versions() -> dict[str, str]:
     """Versions of python and of the libraries that shape a run, for ``spec.json``."""
-    versions = {"python": platform.python_version()}
-    for name in _VERSIONED:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = "not installed"
-    return versions
+    return rundir.library_versions(_VERSIONED)
 
 
 def build_model(spec: RunSpec, env: Any, tensorboard_log: str | None = None) -> PPO:

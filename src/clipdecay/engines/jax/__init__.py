@@ -15,10 +15,8 @@ from __future__ import annotations
 import functools
 import operator
 import os
-import platform
 import time
 from collections.abc import Callable, Sequence
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +31,8 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+from clipdecay import rundir  # noqa: E402
+from clipdecay.engines import GROUP_VARYING_FIELDS  # noqa: E402
 from clipdecay.engines.jax import ppo  # noqa: E402
 from clipdecay.engines.jax.envs import is_jax_env, make_jax_env  # noqa: E402
 from clipdecay.engines.jax.files import RunFiles  # noqa: E402
@@ -44,19 +44,12 @@ ProgressFn = Callable[[dict[str, Any]], None]
 ``train_group`` with ``update, timestep, total_timesteps, members, fps`` (per member)."""
 
 _VERSIONED = ("clipdecay", "jax", "jaxlib", "gymnax", "optax", "flax", "gymnasium", "pybullet", "numpy")
-GROUP_VARYING = ("seed", "schedule", "clip_range")  # the fields members of one group may differ in
 EVAL_STREAM = 0xE7A1  # fold_in(PRNGKey(seed), EVAL_STREAM): the evaluation's key stream, apart from training's
 
 
 def library_versions() -> dict[str, str]:
     """Versions of python and of the libraries that shape a run, for ``spec.json``."""
-    versions = {"python": platform.python_version()}
-    for name in _VERSIONED:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = "not installed"
-    return versions
+    return rundir.library_versions(_VERSIONED)
 
 
 # --- checking a spec before any work ------------------------------------------------------------
@@ -94,10 +87,10 @@ def check_group(specs: Sequence[RunSpec]) -> None:
     first = specs[0].to_json()
     for spec in specs[1:]:
         other = spec.to_json()
-        differing = sorted(k for k in first if k not in GROUP_VARYING and first[k] != other[k])
+        differing = sorted(k for k in first if k not in GROUP_VARYING_FIELDS and first[k] != other[k])
         if differing:
             raise ValueError(
-                f"{differing[0]}: the specs of a group may differ only in {', '.join(GROUP_VARYING)}; "
+                f"{differing[0]}: the specs of a group may differ only in {', '.join(GROUP_VARYING_FIELDS)}; "
                 f"{spec.schedule} seed {spec.seed} differs in {', '.join(differing)}"
             )
     for spec in specs:
