@@ -356,3 +356,28 @@ def test_an_error_that_stops_a_group_fails_every_member(tmp_path) -> None:
         result = rundir.read_result(tmp_path / seed)
         assert result["status"] == "failed" and "stopped by the progress callback" in result["error"]
         assert len(rundir.read_updates(tmp_path / seed)) == 2  # what was logged stays
+
+
+def test_a_wedged_computation_is_dispatched_again(monkeypatch) -> None:
+    """XLA's CPU client now and then never readies a result (docs/jax_engine.md): the call is redone."""
+    import threading
+
+    import jax
+    import jax.numpy as jnp
+
+    import clipdecay.engines.jax as engine
+
+    calls, never = [], threading.Event()
+    block = jax.block_until_ready
+
+    def first_wait_never_returns(value):
+        if len(calls) == 1:
+            never.wait()
+        return block(value)
+
+    monkeypatch.setattr(engine, "WEDGE_SECONDS", 0.2)
+    monkeypatch.setattr(jax, "block_until_ready", first_wait_never_returns)
+    with pytest.warns(UserWarning, match="dispatching it again"):
+        result = engine.call_until_ready(lambda x: calls.append(x) or jnp.asarray(x) + 1, 1)
+    assert int(result) == 2 and len(calls) == 2
+    never.set()

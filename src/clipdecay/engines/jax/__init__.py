@@ -15,7 +15,9 @@ from __future__ import annotations
 import functools
 import operator
 import os
+import threading
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -140,6 +142,31 @@ def member_of(spec: RunSpec) -> ppo.Member:
     )
 
 
+WEDGE_SECONDS = 180.0
+"""How long one compiled call may take before it counts as wedged and is dispatched again."""
+WEDGE_RETRIES = 3
+
+
+def call_until_ready(function: Callable[..., Any], *args: Any) -> Any:
+    """``function(*args)`` with its result ready; dispatched again when XLA's CPU client wedges.
+
+    Now and then a computation's result never becomes ready while every XLA thread sits idle
+    (jaxlib 0.10.2 here; docs/jax_engine.md). The functions called here are pure and their inputs are
+    ready, so calling again gives the same result; after ``WEDGE_RETRIES`` wedges it is an error.
+    """
+    for _ in range(WEDGE_RETRIES + 1):
+        result = function(*args)
+        waiter = threading.Thread(target=jax.block_until_ready, args=(result,), daemon=True)
+        waiter.start()
+        waiter.join(WEDGE_SECONDS)
+        if not waiter.is_alive():
+            return result
+        warnings.warn(
+            f"an XLA computation was not ready after {WEDGE_SECONDS:.0f} s; dispatching it again", stacklevel=2
+        )
+    raise TimeoutError(f"XLA's CPU client wedged {WEDGE_RETRIES + 1} times on the same update")
+
+
 def eval_key(spec: RunSpec) -> jax.Array:
     """The base key of the evaluations of ``spec`` (each evaluation folds in its env-step count)."""
     return jax.random.fold_in(jax.random.PRNGKey(spec.seed), EVAL_STREAM)
@@ -249,10 +276,13 @@ def _train(specs: list[RunSpec], run_dirs: list[Path], on_update: Callable[..., 
         raise files[0].error
 
 
-@functools.lru_cache(maxsize=4)
+@functools.cache
 def _compiled(config: ppo.Config, env_id: str, n_members: int) -> tuple[Any, Any]:
     """``jit(vmap(init))`` and ``jit(vmap(update))`` for ``n_members`` members, compiled now and kept,
-    so that runs of the same config in one process (another seed, schedule or budget) compile once."""
+    so that runs of the same config in one process (another seed, schedule or budget) compile once.
+
+    Kept for the life of the process, never evicted: with a bounded cache, a later update wedged
+    (docs/jax_engine.md) three test runs in five; unbounded, it did not in three."""
     program = ppo.make_train(config, make_jax_env(env_id))
     schedule = ppo.ScheduleParams(
         *(jax.ShapeDtypeStruct((n_members,), dtype) for dtype in (jnp.int32, jnp.float32, jnp.float32))
@@ -269,7 +299,7 @@ def _compiled(config: ppo.Config, env_id: str, n_members: int) -> tuple[Any, Any
     return init, update
 
 
-@functools.lru_cache(maxsize=4)
+@functools.cache
 def _evaluator(config: ppo.Config, env_id: str, episodes: int) -> Any:
     """``jit(vmap(evaluate))`` of ``episodes`` episodes (compiled at its first call, then kept)."""
     return jax.jit(jax.vmap(ppo.make_train(config, make_jax_env(env_id), eval_episodes=episodes).evaluate))
@@ -294,7 +324,7 @@ def _train_compiled(specs: list[RunSpec], files: list[RunFiles], on_update: Call
     started = time.time()
     for index in range(config.n_updates(spec.total_timesteps)):
         params = runner.learner.params  # the policy of this update's rollout, for its evaluations
-        runner, out = update(runner, members)
+        runner, out = call_until_ready(update, runner, members)
         out = jax.device_get(out)
         start_step = index * config.rollout_size
         timestep = start_step + config.rollout_size
