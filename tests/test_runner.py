@@ -1,5 +1,6 @@
 """The grid runner: local worker processes and Ray, resume, failure isolation, kills, node loss."""
 
+import contextlib
 import signal
 import subprocess
 import sys
@@ -94,9 +95,36 @@ def test_a_failing_run_is_isolated_and_reported(tmp_path, capsys) -> None:
 
 
 def _workers_of(driver: psutil.Process) -> list[psutil.Process]:
-    """The grid's worker processes: children of the driver's multiprocessing fork server."""
-    servers = [child for child in driver.children() if "forkserver" in " ".join(child.cmdline())]
-    return [worker for server in servers for worker in server.children()]
+    """The grid's worker processes: children of the driver's multiprocessing fork server.
+
+    A process may end while it is looked at; one that is gone is simply not a worker any more."""
+    workers = []
+    for child in driver.children():
+        with contextlib.suppress(psutil.NoSuchProcess):
+            if "forkserver" in " ".join(child.cmdline()):
+                workers.extend(child.children())
+    return workers
+
+
+def _signal_all(processes: list[psutil.Process], signum: int) -> None:
+    """Send ``signum`` to each process; one that has already ended counts as signalled."""
+    for process in processes:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            process.send_signal(signum)
+
+
+def _freeze_tree(root: psutil.Process) -> list[psutil.Process]:
+    """SIGSTOP ``root`` and every descendant, so nothing in the tree can finish, fork or write.
+
+    The root stops first (no new workers are asked for), then its descendants, twice over to catch a
+    fork that was under way. Returns the frozen processes."""
+    frozen: list[psutil.Process] = []
+    for _ in range(2):
+        with contextlib.suppress(psutil.NoSuchProcess):
+            tree = [root, *root.children(recursive=True)]
+            _signal_all([p for p in tree if p not in frozen], signal.SIGSTOP)
+            frozen.extend(p for p in tree if p not in frozen)
+    return frozen
 
 
 def _wait_for(condition, timeout: float = 120.0, what: str = "condition") -> None:
@@ -123,15 +151,28 @@ def test_kill_9_of_a_worker_then_rerun_completes_each_run_exactly_once(tmp_path,
     driver = psutil.Process(grid.pid)
     _wait_for(lambda: len(_done_dirs(tmp_path)) == 1, what="the first run to finish")
     finished_before = {path: file_bytes(path) for path in _done_dirs(tmp_path)}
-    # the second run is training now: kill its worker the hard way once it has logged an update
-    second = [spec.run_dir(tmp_path) for spec in specs if spec.run_dir(tmp_path) not in finished_before]
-    _wait_for(lambda: any((path / rundir.UPDATES_FILE).exists() for path in second), what="run 2 to train")
-    (victim,) = _workers_of(driver)
-    victim.send_signal(signal.SIGKILL)
+    # kill the worker of a run that is training, the hard way. A tiny run can finish between being
+    # seen and being killed, so the grid is frozen first and the kill goes ahead only for a worker
+    # whose run is still without result.json; otherwise the next run is the target.
+    victim_run = None
+    while victim_run is None:
+        training = lambda: [  # noqa: E731
+            spec.run_dir(tmp_path)
+            for spec in specs
+            if (spec.run_dir(tmp_path) / rundir.UPDATES_FILE).exists() and not rundir.is_done(spec.run_dir(tmp_path))
+        ]
+        _wait_for(lambda: training() or grid.poll() is not None, what="a run to train")
+        assert grid.poll() is None, "the grid ended before a worker could be killed"
+        frozen = _freeze_tree(driver)
+        workers, runs = _workers_of(driver), training()
+        if len(workers) == 1 and len(runs) == 1 and rundir.read_result(runs[0]) is None:
+            victim_run = runs[0]
+            workers[0].send_signal(signal.SIGKILL)
+        _signal_all(frozen, signal.SIGCONT)
     output, _ = grid.communicate(timeout=300)
     assert grid.returncode == 1, output  # the grid went on, and says a run failed
     killed = [spec.run_dir(tmp_path) for spec in specs if not rundir.is_done(spec.run_dir(tmp_path))]
-    assert len(killed) == 1 and "killed by signal SIGKILL" in rundir.read_result(killed[0])["error"]
+    assert killed == [victim_run] and "killed by signal SIGKILL" in rundir.read_result(victim_run)["error"]
     assert "3 done, 1 failed" in output
 
     rerun = _cli_run(tmp_path)
@@ -150,10 +191,9 @@ def test_kill_9_of_the_whole_grid_then_rerun_redoes_only_incomplete_runs(tmp_pat
     grid = _cli_run(tmp_path, "--workers", "2")
     driver = psutil.Process(grid.pid)
     _wait_for(lambda: len(_done_dirs(tmp_path)) >= 1, what="a run to finish")
-    processes = [driver, *driver.children(recursive=True)]
+    frozen = _freeze_tree(driver)  # nothing finishes between looking at the runs and the kill
     finished_before = {path: file_bytes(path) for path in _done_dirs(tmp_path)}
-    for process in processes:  # as an out-of-memory killer or a lost machine would: no clean-up at all
-        process.send_signal(signal.SIGKILL)
+    _signal_all(frozen, signal.SIGKILL)  # as an out-of-memory killer or a lost machine would: no clean-up
     grid.wait(timeout=60)
     incomplete = [spec.run_dir(tmp_path) for spec in specs if not rundir.is_done(spec.run_dir(tmp_path))]
     assert incomplete, "the kill came too late to interrupt anything"
@@ -167,7 +207,8 @@ def test_kill_9_of_the_whole_grid_then_rerun_redoes_only_incomplete_runs(tmp_pat
 
 
 def test_ctrl_c_leaves_interrupted_runs_incomplete(tmp_path) -> None:
-    grid = _cli_run(tmp_path, "--workers", "2")
+    # runs long enough (a minute or so) that the interrupt always lands while they train
+    grid = _cli_run(tmp_path, "--workers", "2", "--set", "total_timesteps=200000")
     _wait_for(lambda: any(tmp_path.rglob(rundir.UPDATES_FILE)), what="training to start")
     grid.send_signal(signal.SIGINT)  # the driver stops its workers, as Ctrl-C in a terminal does
     output, _ = grid.communicate(timeout=120)
@@ -257,3 +298,18 @@ def test_a_jax_grid_trains_each_task_as_one_batched_group(tmp_path) -> None:
         assert rundir.read_spec(directory) == spec.to_json() and "/jax/" in str(directory)
         assert len(rundir.read_updates(directory)) == 8 and len(rundir.read_evaluations(directory)) == 2 * 2
     assert len({tuple(returns(spec.run_dir(tmp_path))) for spec in specs}) == len(specs)
+
+
+def test_the_fork_server_holds_torch_but_no_jax_and_no_threads(local_grid) -> None:
+    """Workers are forked from the fork server: it must be a single-threaded process without JAX.
+
+    Forking a process with other threads copies their locks but not the threads (a child can wedge
+    on a lock that no one will release), and JAX's runtime starts thread pools. The server preloads
+    torch and SB3 only, and has forked the local grid's workers by now."""
+    (server,) = [
+        child for child in psutil.Process().children() if "forkserver" in " ".join(child.cmdline())
+    ]
+    mapped = [region.path for region in server.memory_maps()]
+    assert any("libtorch" in path for path in mapped)  # the preload happened: this is the right process
+    assert not any("jaxlib" in path or "xla_extension" in path for path in mapped), "JAX is loaded in the fork server"
+    assert server.num_threads() == 1
