@@ -358,26 +358,27 @@ def test_an_error_that_stops_a_group_fails_every_member(tmp_path) -> None:
         assert len(rundir.read_updates(tmp_path / seed)) == 2  # what was logged stays
 
 
-def test_a_wedged_computation_is_dispatched_again(monkeypatch) -> None:
-    """XLA's CPU client now and then never readies a result (docs/jax_engine.md): the call is redone."""
-    import threading
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "Acrobot-v1", "Pendulum-v0"])
+def test_no_compiled_program_runs_a_batched_lapack_kernel(env_id) -> None:
+    """The deadlock of docs/jax_engine.md ("The hang"), kept out by construction.
 
-    import jax
-    import jax.numpy as jnp
+    A batched LAPACK kernel (flax's orthogonal init is a QR, and under ``vmap`` a batched one) is split
+    over XLA's intra-op pool by jaxlib 0.10.x while the pool thread that called it blocks; two at once
+    on a 2-thread pool wait for each other for good. So the group's update has no LAPACK call, and the
+    init, compiled for one member, runs each QR on a single matrix (rank 2, which jaxlib runs inline).
+    """
+    import re
 
-    import clipdecay.engines.jax as engine
+    from clipdecay.engines.jax import _compiled, config_from_spec
+    from clipdecay.engines.jax.envs import make_jax_env
 
-    calls, never = [], threading.Event()
-    block = jax.block_until_ready
-
-    def first_wait_never_returns(value):
-        if len(calls) == 1:
-            never.wait()
-        return block(value)
-
-    monkeypatch.setattr(engine, "WEDGE_SECONDS", 0.2)
-    monkeypatch.setattr(jax, "block_until_ready", first_wait_never_returns)
-    with pytest.warns(UserWarning, match="dispatching it again"):
-        result = engine.call_until_ready(lambda x: calls.append(x) or jnp.asarray(x) + 1, 1)
-    assert int(result) == 2 and len(calls) == 2
-    never.set()
+    env = make_jax_env(env_id)
+    action_dim = env.n_actions if env.discrete else len(env.action_low)
+    spec = load_suite("paper").spec(env_id, "constant", 0, engine="jax")
+    config = config_from_spec(spec, env.observation_size, env.discrete, action_dim, env.action_low, env.action_high)
+    init, update = _compiled(config, env_id, 3)
+    lapack = re.compile(r'custom_call_target="lapack_\w+".*?operand_layout_constraints=\{\w+\[([\d,]*)\]')
+    init_calls = [match.group(1) for match in lapack.finditer(init.as_text())]
+    assert init_calls, "the orthogonal init should show its QR; has the init changed?"
+    assert all(len(dims.split(",")) == 2 for dims in init_calls), f"batched LAPACK operands in init: {init_calls}"
+    assert not lapack.search(update.as_text()), "the update runs a LAPACK kernel"

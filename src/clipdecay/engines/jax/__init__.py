@@ -14,32 +14,22 @@ from __future__ import annotations
 
 import functools
 import operator
-import os
-import threading
 import time
-import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-# XLA's CPU Eigen thread pool can wedge for good on these vmapped programs: an update whose result
-# never becomes ready, every thread idle (seen here in the tests and benchmarks with jaxlib 0.10.2, in
-# asynchronous and synchronous dispatch alike; the same as PyAutoLabs/PyAutoFit#1530, where this flag
-# avoids it). XLA reads XLA_FLAGS when it makes its CPU client, so this comes before any jax import.
-if "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_cpu_multi_thread_eigen=false".strip()
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from clipdecay import rundir  # noqa: E402
-from clipdecay.engines import GROUP_VARYING_FIELDS  # noqa: E402
-from clipdecay.engines.jax import ppo  # noqa: E402
-from clipdecay.engines.jax.envs import is_jax_env, make_jax_env  # noqa: E402
-from clipdecay.engines.jax.files import RunFiles  # noqa: E402
-from clipdecay.envs import check_env_id  # noqa: E402
-from clipdecay.spec import RunSpec  # noqa: E402
+from clipdecay import rundir
+from clipdecay.engines import GROUP_VARYING_FIELDS
+from clipdecay.engines.jax import ppo
+from clipdecay.engines.jax.envs import is_jax_env, make_jax_env
+from clipdecay.engines.jax.files import RunFiles
+from clipdecay.envs import check_env_id
+from clipdecay.spec import RunSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
 """Called after every update: ``train`` with the updates.csv row plus ``total_timesteps`` and ``last100``;
@@ -140,31 +130,6 @@ def member_of(spec: RunSpec) -> ppo.Member:
         clip_range=ppo.schedule_params(spec.clip_schedule()),
         learning_rate=ppo.schedule_params(spec.learning_rate_schedule()),
     )
-
-
-WEDGE_SECONDS = 180.0
-"""How long one compiled call may take before it counts as wedged and is dispatched again."""
-WEDGE_RETRIES = 3
-
-
-def call_until_ready(function: Callable[..., Any], *args: Any) -> Any:
-    """``function(*args)`` with its result ready; dispatched again when XLA's CPU client wedges.
-
-    Now and then a computation's result never becomes ready while every XLA thread sits idle
-    (jaxlib 0.10.2 here; docs/jax_engine.md). The functions called here are pure and their inputs are
-    ready, so calling again gives the same result; after ``WEDGE_RETRIES`` wedges it is an error.
-    """
-    for _ in range(WEDGE_RETRIES + 1):
-        result = function(*args)
-        waiter = threading.Thread(target=jax.block_until_ready, args=(result,), daemon=True)
-        waiter.start()
-        waiter.join(WEDGE_SECONDS)
-        if not waiter.is_alive():
-            return result
-        warnings.warn(
-            f"an XLA computation was not ready after {WEDGE_SECONDS:.0f} s; dispatching it again", stacklevel=2
-        )
-    raise TimeoutError(f"XLA's CPU client wedged {WEDGE_RETRIES + 1} times on the same update")
 
 
 def eval_key(spec: RunSpec) -> jax.Array:
@@ -278,24 +243,25 @@ def _train(specs: list[RunSpec], run_dirs: list[Path], on_update: Callable[..., 
 
 @functools.cache
 def _compiled(config: ppo.Config, env_id: str, n_members: int) -> tuple[Any, Any]:
-    """``jit(vmap(init))`` and ``jit(vmap(update))`` for ``n_members`` members, compiled now and kept,
-    so that runs of the same config in one process (another seed, schedule or budget) compile once.
+    """``jit(init)`` of one member and ``jit(vmap(update))`` of ``n_members``, compiled once per process
+    for each config and member count (another seed, schedule or budget reuses them).
 
-    Kept for the life of the process, never evicted: with a bounded cache, a later update wedged
-    (docs/jax_engine.md) three test runs in five; unbounded, it did not in three."""
+    ``init`` is deliberately not vmapped. Flax's orthogonal initializer calls ``jnp.linalg.qr``; under
+    ``vmap`` that is a batched LAPACK ``geqrf``, which jaxlib 0.10.x splits into chunks on XLA's
+    intra-op thread pool while the calling pool thread blocks on a ``BlockingCounter``
+    (``jaxlib/cpu/lapack_kernels.cc``, ``ParallelBatchMap``). When two of the program's independent QRs
+    run at once on a 2-thread pool, both threads wait for chunks that no thread is left to run: the
+    process deadlocks with every thread idle (backtraces in docs/jax_engine.md). One member's QR is a
+    batch of one, which jaxlib runs inline, so initialising members one by one never schedules on
+    the pool. Upstream turned the parallel batching off for open-source builds after 0.11.0.
+    """
     program = ppo.make_train(config, make_jax_env(env_id))
-    schedule = ppo.ScheduleParams(
-        *(jax.ShapeDtypeStruct((n_members,), dtype) for dtype in (jnp.int32, jnp.float32, jnp.float32))
-    )
-    members = ppo.Member(
-        jax.ShapeDtypeStruct((n_members, 2), jnp.uint32),
-        jax.ShapeDtypeStruct((n_members,), jnp.int32),
-        schedule,
-        schedule,
-    )
-    init = jax.jit(jax.vmap(program.init)).lower(members).compile()
-    runner = jax.eval_shape(jax.vmap(program.init), members)
-    update = jax.jit(jax.vmap(program.update)).lower(runner, members).compile()
+    schedule = ppo.ScheduleParams(*(jax.ShapeDtypeStruct((), dtype) for dtype in (jnp.int32, jnp.float32, jnp.float32)))
+    member = ppo.Member(jax.ShapeDtypeStruct((2,), jnp.uint32), jax.ShapeDtypeStruct((), jnp.int32), schedule, schedule)
+    init = jax.jit(program.init).lower(member).compile()
+    members = jax.tree.map(lambda x: jax.ShapeDtypeStruct((n_members, *x.shape), x.dtype), member)
+    runners = jax.tree.map(lambda x: jax.ShapeDtypeStruct((n_members, *x.shape), x.dtype), jax.eval_shape(program.init, member))
+    update = jax.jit(jax.vmap(program.update)).lower(runners, members).compile()
     return init, update
 
 
@@ -311,12 +277,14 @@ def _train_compiled(specs: list[RunSpec], files: list[RunFiles], on_update: Call
     env = make_jax_env(spec.env_id)
     action_dim = env.n_actions if env.discrete else len(env.action_low)
     config = config_from_spec(spec, env.observation_size, env.discrete, action_dim, env.action_low, env.action_high)
-    members = jax.tree.map(lambda *xs: jnp.stack(xs), *[member_of(s) for s in specs])
+    stack = functools.partial(jax.tree.map, lambda *xs: jnp.stack(xs))
+    one_by_one = [member_of(s) for s in specs]
+    members = stack(*one_by_one)
     eval_keys = jnp.stack([eval_key(s) for s in specs])
     # compiled before the clock starts (fps counts training, as SB3's does)
     init, update = _compiled(config, spec.env_id, len(specs))
     evaluate = _evaluator(config, spec.env_id, spec.eval_episodes)
-    runner = init(members)
+    runner = stack(*[init(member) for member in one_by_one])  # one by one: see _compiled
     # EvalCallback counts env.step calls (vector steps): it evaluates every eval_freq // n_envs of them
     eval_every = max(spec.eval_freq // spec.n_envs, 1) if spec.eval_freq > 0 else 0
 
@@ -324,7 +292,7 @@ def _train_compiled(specs: list[RunSpec], files: list[RunFiles], on_update: Call
     started = time.time()
     for index in range(config.n_updates(spec.total_timesteps)):
         params = runner.learner.params  # the policy of this update's rollout, for its evaluations
-        runner, out = call_until_ready(update, runner, members)
+        runner, out = update(runner, members)
         out = jax.device_get(out)
         start_step = index * config.rollout_size
         timestep = start_step + config.rollout_size

@@ -26,7 +26,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 
 from clipdecay import rundir
-from clipdecay.engines.jax import call_until_ready, ppo
+from clipdecay.engines.jax import ppo
 from clipdecay.engines.jax.files import RunFiles
 from clipdecay.envs import make_vec_env
 
@@ -174,7 +174,7 @@ def train_host(files: RunFiles, on_update: Callable[..., None] | None) -> None:
             last_values=value(params, obs.astype(np.float32)),
             last_dones=episode_starts.astype(np.float32),
         )
-        learner, info = call_until_ready(learn, learner, rollout, jnp.int32(num_timesteps), member, learn_key)
+        learner, info = learn(learner, rollout, jnp.int32(num_timesteps), member, learn_key)
         info = jax.device_get(info)
         fps = int(num_timesteps / max(time.time() - started, 1e-9))
         row = {**update_row(index + 1, info, fps), "timestep": num_timesteps}
