@@ -8,12 +8,15 @@ One directory per run, ``<out>/<suite>/<engine>/<env_id>/<schedule>/seed_<k>/``,
 * ``evaluations.csv``  during, when the spec asks: ``timestep, episode, return, length``
 * ``result.json``      last, atomically: ``status`` done/failed and the headline metrics
 
-A directory without ``result.json`` is incomplete. This module writes and reads those files; it
-knows nothing of engines or statistics beyond the two headline metrics that ``result.json`` carries.
+A directory without ``result.json`` is incomplete. A finished run's CSV files may be gzipped
+(``compress``: ``monitor.csv.gz`` and so on, to keep committed results small); every reader here
+takes either form. This module writes and reads those files; it knows nothing of engines or
+statistics beyond the two headline metrics that ``result.json`` carries.
 """
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import platform
@@ -181,20 +184,66 @@ def prepare(run_dir: Path, spec: Mapping[str, Any]) -> bool:
 # --- monitor.csv, updates.csv, evaluations.csv ----------------------------------------------------
 
 
+CSV_FILES: tuple[str, ...] = (MONITOR_FILE, UPDATES_FILE, EVALUATIONS_FILE)
+GZIP_SUFFIX = ".gz"
+
+
+def csv_path(run_dir: Path, name: str) -> Path | None:
+    """The file holding CSV ``name`` of ``run_dir``: ``name`` itself or its gzipped form, or None."""
+    for candidate in (Path(run_dir) / name, Path(run_dir) / f"{name}{GZIP_SUFFIX}"):
+        if candidate.exists():
+            return candidate
+    return None
+
+
 def read_monitor(run_dir: Path) -> pd.DataFrame:
     """Episodes of a run, in order of ``timestep`` (ties: by vector index)."""
-    frame = pd.read_csv(Path(run_dir) / MONITOR_FILE, skiprows=1)
+    frame = pd.read_csv(_existing_csv(run_dir, MONITOR_FILE), skiprows=1)
     frame = frame.astype({"r": float, "l": int, "t": float, "timestep": int, "env": int})  # typed when empty too
     return frame.sort_values(["timestep", "env"], kind="stable").reset_index(drop=True)
 
 
 def read_updates(run_dir: Path) -> pd.DataFrame:
-    return pd.read_csv(Path(run_dir) / UPDATES_FILE)
+    return pd.read_csv(_existing_csv(run_dir, UPDATES_FILE))
 
 
 def read_evaluations(run_dir: Path) -> pd.DataFrame | None:
-    path = Path(run_dir) / EVALUATIONS_FILE
-    return pd.read_csv(path) if path.exists() else None
+    path = csv_path(run_dir, EVALUATIONS_FILE)
+    return pd.read_csv(path) if path is not None else None
+
+
+def _existing_csv(run_dir: Path, name: str) -> Path:
+    path = csv_path(run_dir, name)
+    if path is None:
+        raise FileNotFoundError(f"{Path(run_dir) / name} (nor {name}{GZIP_SUFFIX})")
+    return path
+
+
+def compress(run_dir: Path) -> list[Path]:
+    """Gzip the CSV files of a finished run in place; return the files written.
+
+    Only a run whose ``result.json`` exists (done or failed) is touched: a running one is still
+    appending rows. Each ``.gz`` is written atomically, then the plain file is removed, so a crash in
+    between leaves both with the same rows. The gzip header carries no time stamp: the same run
+    always compresses to the same bytes.
+    """
+    run_dir = Path(run_dir)
+    if read_result(run_dir) is None:
+        raise ValueError(f"{run_dir}: no {RESULT_FILE}; only a finished run is compressed")
+    written = []
+    for name in CSV_FILES:
+        plain = run_dir / name
+        if not plain.exists():
+            continue
+        target = run_dir / f"{name}{GZIP_SUFFIX}"
+        fd, tmp = tempfile.mkstemp(dir=run_dir, prefix=f".{target.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as raw, gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0) as packed:
+            packed.write(plain.read_bytes())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)
+        plain.unlink()
+        written.append(target)
+    return written
 
 
 class CsvLog:

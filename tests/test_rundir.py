@@ -1,0 +1,57 @@
+"""The run directory's files: gzipped CSVs of a finished run read as the plain ones do."""
+
+import gzip
+
+import pandas as pd
+import pytest
+
+from clipdecay import rundir
+
+MONITOR = '#{"t_start": 0.0, "env_id": "CartPole-v1"}\nr,l,t,timestep,env\n12.0,12,0.1,96,1\n9.0,9,0.1,72,0\n'
+UPDATES = ",".join(rundir.UPDATE_COLUMNS) + "\n1,256,0.99744,0.2,0.1,0.01,0.69,-0.01,0.5,0.001,0.1,3000\n"
+EVALUATIONS = "timestep,episode,return,length\n10000,0,500.0,500\n"
+
+
+def finished_run(path, status="done"):
+    path.mkdir()
+    (path / rundir.MONITOR_FILE).write_text(MONITOR)
+    (path / rundir.UPDATES_FILE).write_text(UPDATES)
+    (path / rundir.EVALUATIONS_FILE).write_text(EVALUATIONS)
+    rundir.write_result(path, {"status": status, "total_timesteps": 256})
+    return path
+
+
+def read_all(path):
+    return rundir.read_monitor(path), rundir.read_updates(path), rundir.read_evaluations(path)
+
+
+@pytest.mark.parametrize("status", ["done", "failed"])
+def test_a_compressed_run_reads_back_the_same_rows(tmp_path, status) -> None:
+    run = finished_run(tmp_path / "run", status)
+    before = read_all(run)
+    written = rundir.compress(run)
+    assert sorted(p.name for p in written) == sorted(f"{name}.gz" for name in rundir.CSV_FILES)
+    assert not any((run / name).exists() for name in rundir.CSV_FILES)
+    assert gzip.decompress((run / "monitor.csv.gz").read_bytes()).decode() == MONITOR
+    for plain, packed in zip(before, read_all(run), strict=True):
+        pd.testing.assert_frame_equal(plain, packed)
+    assert rundir.read_monitor(run)["timestep"].tolist() == [72, 96]  # still in order of timestep
+
+
+def test_compression_is_reproducible_and_refuses_a_running_run(tmp_path) -> None:
+    a, b = finished_run(tmp_path / "a"), finished_run(tmp_path / "b")
+    rundir.compress(a)
+    rundir.compress(b)
+    assert (a / "updates.csv.gz").read_bytes() == (b / "updates.csv.gz").read_bytes()  # no time stamp inside
+    running = tmp_path / "running"
+    running.mkdir()
+    (running / rundir.UPDATES_FILE).write_text(UPDATES)
+    with pytest.raises(ValueError, match="only a finished run"):
+        rundir.compress(running)
+    assert (running / rundir.UPDATES_FILE).exists()
+
+
+def test_a_missing_csv_is_named() -> None:
+    with pytest.raises(FileNotFoundError, match="monitor.csv"):
+        rundir.read_monitor("/nonexistent/run")
+    assert rundir.read_evaluations("/nonexistent/run") is None
