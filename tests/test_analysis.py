@@ -327,21 +327,108 @@ def _cells(values: dict[str, tuple[float, float, float, int]]) -> pd.DataFrame:
     )
 
 
+# Three seeds each, so every resampled mean is hand-computable: with k of the 3 draws on the odd value
+# out (k ~ Binomial(3, 1/3)), linear [4, 10, 10] resamples to 10, 8, 6, 4 and constant [0, 0, 6] to 0, 2,
+# 4, 6, with probabilities 8/27, 12/27, 6/27, 1/27. Separately, 1/27 = 3.7% > 2.5% puts each interval at
+# its extremes, [4, 10] and [0, 6]: they overlap. Their difference is <= 0 with probability
+# (1/27)(7/27) + (6/27)(1/27) = 13/729 = 1.8% < 2.5% and <= 2 with 73/729 = 10%, so its interval starts
+# at 2 (and ends at 10 - 0, probability 64/729 = 8.8%): it excludes 0.
+LINEAR_SEEDS, CONSTANT_SEEDS = [4.0, 10.0, 10.0], [0.0, 0.0, 6.0]
+
+
 @pytest.mark.parametrize(
-    ("values", "verdict"),
+    ("ours", "theirs", "difference", "interval", "improvement"),
     [
-        ({"linear": (10, 9, 11, 5), "constant": (5, 4, 6, 5), "exponential": (6, 5, 8, 5)}, claims.SUPPORTED),
-        (
-            {"linear": (10, 9, 11, 5), "constant": (9, 8, 9.5, 5), "exponential": (6, 5, 8, 5)},
-            claims.NOT_DISTINGUISHABLE,
-        ),
-        ({"linear": (5, 4, 6, 5), "constant": (10, 9, 11, 5), "exponential": (6, 5, 8, 5)}, claims.CONTRADICTED),
-        ({"linear": (10, math.nan, math.nan, 1), "constant": (5, math.nan, math.nan, 1)}, claims.NOT_TESTABLE),
-        ({"constant": (5, 4, 6, 5)}, claims.NO_DATA),
+        (LINEAR_SEEDS, CONSTANT_SEEDS, 6.0, (2.0, 10.0), 8 / 9),  # 8 of the 9 seed pairs won by linear
+        ([11.0, 11.0], [1.0, 1.0], 10.0, (10.0, 10.0), 1.0),
+        ([1.0, 2.0], [1.0, 2.0], 0.0, (-1.0, 1.0), 0.5),  # 1 win, 1 loss, 2 ties of 4 pairs
+        ([3.0], [1.0, 2.0], 1.5, (math.nan, math.nan), 1.0),  # one seed: no interval
     ],
 )
-def test_judge_best(values, verdict) -> None:
-    assert claims.judge_best(_cells(values), "linear")[0] == verdict
+def test_compare_schedules_on_tiny_inputs(ours, theirs, difference, interval, improvement) -> None:
+    rows = stats.compare_schedules({"constant": theirs, "linear": ours}, "linear", reps=10_000, aggregate_reps=500)
+    assert len(rows) == 1
+    row = rows.iloc[0]
+    assert (row["schedule"], row["versus"], row["n"], row["n_versus"]) == ("linear", "constant", len(ours), len(theirs))
+    assert row["difference"] == pytest.approx(difference)
+    np.testing.assert_allclose((row["ci_low"], row["ci_high"]), interval, equal_nan=True)
+    assert row["improvement"] == pytest.approx(improvement)
+    if math.isnan(interval[0]):
+        assert math.isnan(row["improvement_low"]) and math.isnan(row["improvement_high"])
+    else:
+        assert 0.0 <= row["improvement_low"] <= improvement <= row["improvement_high"] <= 1.0
+
+
+def test_compare_schedules_without_the_schedule_is_empty() -> None:
+    assert stats.compare_schedules({"constant": [1.0, 2.0]}, "linear").empty
+
+
+def _comparisons(intervals: dict[str, tuple[float, float]]) -> pd.DataFrame:
+    return pd.DataFrame(
+        [
+            {
+                "schedule": "linear",
+                "versus": versus,
+                "difference": (low + high) / 2,
+                "ci_low": low,
+                "ci_high": high,
+                "improvement": 0.5,
+                "improvement_low": 0.25,
+                "improvement_high": 0.75,
+                "n": 5,
+                "n_versus": 5,
+            }
+            for versus, (low, high) in intervals.items()
+        ],
+        columns=list(stats.COMPARISON_COLUMNS),
+    )
+
+
+THREE_CELLS = {"linear": (10, 9, 11, 5), "constant": (5, 4, 6, 5), "exponential": (6, 5, 8, 5)}
+
+
+@pytest.mark.parametrize(
+    ("cells", "intervals", "verdict"),
+    [
+        (THREE_CELLS, {"constant": (1, 3), "exponential": (0.5, 2)}, claims.SUPPORTED),
+        (THREE_CELLS, {"constant": (1, 3), "exponential": (0.0, 2)}, claims.NOT_DISTINGUISHABLE),  # reaches 0
+        (THREE_CELLS, {"constant": (-1, 3), "exponential": (-2, 2)}, claims.NOT_DISTINGUISHABLE),
+        (THREE_CELLS, {"constant": (1, 3), "exponential": (-3, -1)}, claims.CONTRADICTED),  # worse than one
+        (THREE_CELLS, {"constant": (-1, 3), "exponential": (-3, -0.5)}, claims.CONTRADICTED),
+        (
+            {"linear": (10, math.nan, math.nan, 1), "constant": (5, math.nan, math.nan, 1)},
+            {"constant": (math.nan, math.nan)},
+            claims.NOT_TESTABLE,
+        ),
+        ({"constant": (5, 4, 6, 5)}, {}, claims.NO_DATA),
+    ],
+)
+def test_judge_best_from_the_difference_intervals(cells, intervals, verdict) -> None:
+    assert claims.judge_best(_cells(cells), _comparisons(intervals), "linear").verdict == verdict
+
+
+def test_best_is_supported_where_the_separate_intervals_overlap_but_the_difference_excludes_0() -> None:
+    runs_table = _table(
+        [("Acrobot-v1", "linear", k, v) for k, v in enumerate(LINEAR_SEEDS)]
+        + [("Acrobot-v1", "constant", k, v) for k, v in enumerate(CONSTANT_SEEDS)]
+    )
+    summary = stats.summarize(runs_table, metrics=["last100"])
+    intervals = summary.set_index("schedule")[["ci_low", "ci_high"]]
+    assert intervals.loc["linear"].tolist() == [4.0, 10.0] and intervals.loc["constant"].tolist() == [0.0, 6.0]
+    assert stats.intervals_overlap(tuple(intervals.loc["linear"]), tuple(intervals.loc["constant"]))
+    acrobot = [claim for claim in claims.PAPER_CLAIMS if claim.claim_id == "linear-best-last100-acrobot"]
+    verdicts = claims.judge_claims(summary, runs_table, {}, acrobot, aggregate_reps=500)
+    assert len(verdicts) == 1
+    row = verdicts.iloc[0]
+    assert (row["env_id"], row["metric"], row["verdict"]) == ("Acrobot-v1", "last100", claims.SUPPORTED)
+    assert row["differences"] == "linear − constant +6.0 [+2.0, +10.0]"
+    assert row["improvement"].startswith("P(linear > constant) 0.89 [")
+    assert "linear 8.0 [4.0, 10.0] n=3" in row["evidence"] and "constant 2.0 [0.0, 6.0] n=3" in row["evidence"]
+    # the same seeds with the claim turned round: constant is significantly worse than linear
+    swapped = runs_table.assign(schedule=runs_table["schedule"].map({"linear": "constant", "constant": "linear"}))
+    summary = stats.summarize(swapped, metrics=["last100"])
+    turned = claims.judge_claims(summary, swapped, {}, acrobot, aggregate_reps=500)
+    assert turned.iloc[0]["verdict"] == claims.CONTRADICTED and "below constant" in turned.iloc[0]["evidence"]
 
 
 @pytest.mark.parametrize(
@@ -354,7 +441,7 @@ def test_judge_best(values, verdict) -> None:
     ],
 )
 def test_judge_equal(values, verdict) -> None:
-    assert claims.judge_equal(_cells(values), 500.0)[0] == verdict
+    assert claims.judge_equal(_cells(values), 500.0).verdict == verdict
 
 
 # --- Table 1 ------------------------------------------------------------------------------------

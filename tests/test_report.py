@@ -98,6 +98,18 @@ def test_verdicts_follow_the_intervals(hand_made) -> None:
         assert paper[("linear-best-all-training-classic", "Pendulum-v0", reading)] == "contradicted"
     # on CartPole the three schedules overlap (500 + seed for all): not distinguishable
     assert paper[("linear-best-all-training-classic", "CartPole-v1", "mean_all")] == "not distinguishable"
+    # beside each verdict: the differences and probabilities of improvement it rests on
+    (row,) = [
+        row
+        for _, row in verdicts.iterrows()
+        if (row["group"], row["claim"]) == ("paper/sb3", "exponential-best-last100-pendulum")
+    ]
+    assert row["differences"].startswith("exponential − constant +50.0 [")
+    assert "; exponential − linear +40.0 [" in row["differences"]
+    assert row["improvement"] == (
+        "P(exponential > constant) 1.00 [1.00, 1.00]; P(exponential > linear) 1.00 [1.00, 1.00]"
+    )
+    assert "| probability of improvement [95% CI] |" in written["md"].read_text()
     modern = verdicts[verdicts["group"] == "paper-modern/sb3"].set_index(["claim", "env_id", "metric"])["verdict"]
     assert modern[("all-equal-500-last100-cartpole", "CartPole-v1", "last100")] == "contradicted"  # 510, not 500
 

@@ -1,21 +1,30 @@
 """The paper's claims about Table 1, and a verdict on each from our runs (``docs/analysis.md``).
 
-A claim that a schedule is best on a task is *supported* when its interval lies above every
-other schedule's interval, *contradicted* when another schedule's interval lies above its own,
-and *not distinguishable* when the intervals overlap. Fewer than two seeds give no interval:
-*not testable*. Claims about the "entire training" column are judged under each of its readings.
+A claim that a schedule X is best on a task is judged from the 95% bootstrap interval of the
+difference of means, X minus each other schedule (``stats.compare_schedules``): *supported* when
+every such interval lies above 0, *contradicted* when one lies entirely below 0 (X is worse than
+that schedule), otherwise *not distinguishable*. rliable's probability of improvement of X over
+each other schedule, with its interval, stands beside the verdict. Fewer than two seeds give no
+interval: *not testable*. Claims about the "entire training" column are judged under each of its
+readings.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import pandas as pd
 
 from clipdecay.analysis.metrics import ALL_TRAINING, LAST_100, METRICS
-from clipdecay.analysis.stats import intervals_overlap
+from clipdecay.analysis.stats import (
+    AGGREGATE_REPS,
+    BOOTSTRAP_REPS,
+    DEFAULT_SEED,
+    compare_schedules,
+    intervals_overlap,
+)
 
 CLASSIC_CONTROL = ("CartPole-v1", "Pendulum-v0", "Acrobot-v1")
 PYBULLET = ("HopperBulletEnv-v0", "Walker2DBulletEnv-v0", "HalfCheetahBulletEnv-v0")
@@ -129,7 +138,33 @@ PAPER_CLAIMS: tuple[Claim, ...] = (
     ),
 )
 
-VERDICT_COLUMNS: tuple[str, ...] = ("group", "claim", "statement", "quote", "env_id", "metric", "verdict", "evidence")
+VERDICT_COLUMNS: tuple[str, ...] = (
+    "group",
+    "claim",
+    "statement",
+    "quote",
+    "env_id",
+    "metric",
+    "verdict",
+    "differences",
+    "improvement",
+    "evidence",
+)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """A verdict on one claim, task and reading, with what it rests on (all as text for tables).
+
+    ``differences``: each difference of means with its interval (``best`` claims);
+    ``improvement``: each probability of improvement with its interval (``best`` and ``improves``);
+    ``evidence``: the schedules' means, intervals and n, or the runs and tasks behind an estimate.
+    """
+
+    verdict: str
+    evidence: str
+    differences: str = ""
+    improvement: str = ""
 
 
 def readings_of(paper_metric: str) -> tuple[str, ...]:
@@ -151,30 +186,61 @@ def describe_cell(row: pd.Series) -> str:
     return f"{row['schedule']} {row['mean']:.1f} {interval} n={int(row['n'])}"
 
 
-def judge_best(cells: pd.DataFrame, schedule: str) -> tuple[str, str]:
-    """Verdict and evidence on "``schedule`` is best" from the cells of one task and metric.
+def describe_comparison(row: pd.Series) -> tuple[str, str]:
+    """``linear − constant +5.0 [+2.0, +8.0]`` and ``P(linear > constant) 0.89 [0.56, 1.00]``:
+    a difference of means and a probability of improvement, each with its interval.
+
+    :param row: a ``stats.compare_schedules`` row.
+    """
+    if np.isnan(row["ci_low"]):
+        difference, improvement = "no interval", "no interval"
+    else:
+        difference = f"[{row['ci_low']:+.1f}, {row['ci_high']:+.1f}]"
+        improvement = f"[{row['improvement_low']:.2f}, {row['improvement_high']:.2f}]"
+    return (
+        f"{row['schedule']} − {row['versus']} {row['difference']:+.1f} {difference}",
+        f"P({row['schedule']} > {row['versus']}) {row['improvement']:.2f} {improvement}",
+    )
+
+
+def judge_best(cells: pd.DataFrame, comparisons: pd.DataFrame, schedule: str) -> Verdict:
+    """Verdict on "``schedule`` is best" on one task and metric, from the intervals of the
+    difference of means between ``schedule`` and each other schedule.
+
+    Supported when every difference's interval lies above 0; contradicted when some difference's
+    interval lies below 0 (``schedule`` is worse than that one); otherwise not distinguishable.
+    Intervals are closed: one that reaches 0 contains it.
 
     :param cells: ``stats.summarize`` rows of one group, task and metric (one per schedule).
+    :param comparisons: ``stats.compare_schedules`` rows of ``schedule`` against the others of
+        ``cells`` on the same task and metric.
     :param schedule: the schedule claimed best.
     """
     cells = _in_schedule_order(cells)
     if schedule not in set(cells["schedule"]) or len(cells) < 2:
-        return NO_DATA, "needs the claimed schedule and at least one other: " + _present(cells)
+        return Verdict(NO_DATA, "needs the claimed schedule and at least one other: " + _present(cells))
     evidence = "; ".join(describe_cell(row) for _, row in cells.iterrows())
+    described = [describe_comparison(row) for _, row in comparisons.iterrows()]
+    differences, improvement = "; ".join(d for d, _ in described), "; ".join(p for _, p in described)
     leader = cells.loc[cells["mean"].idxmax(), "schedule"]
     if (cells["n"] < 2).any():
-        return NOT_TESTABLE, f"fewer than 2 seeds, no interval (highest mean: {leader}): {evidence}"
-    claimed = cells[cells["schedule"] == schedule].iloc[0]
-    claimed_interval = (claimed["ci_low"], claimed["ci_high"])
-    rivals = cells[cells["schedule"] != schedule]
-    if any(row["ci_low"] > claimed_interval[1] for _, row in rivals.iterrows()):
-        return CONTRADICTED, evidence
-    if all(claimed_interval[0] > row["ci_high"] for _, row in rivals.iterrows()):
-        return SUPPORTED, evidence
-    return NOT_DISTINGUISHABLE, f"intervals overlap (highest mean: {leader}): {evidence}"
+        evidence = f"fewer than 2 seeds, no interval (highest mean: {leader}): {evidence}"
+        return Verdict(NOT_TESTABLE, evidence, differences, improvement)
+    better = comparisons[comparisons["ci_high"] < 0]["versus"].tolist()
+    if better:
+        return Verdict(CONTRADICTED, f"below {', '.join(better)}: {evidence}", differences, improvement)
+    if (comparisons["ci_low"] > 0).all():
+        return Verdict(SUPPORTED, evidence, differences, improvement)
+    unresolved = comparisons[comparisons["ci_low"] <= 0]["versus"].tolist()
+    return Verdict(
+        NOT_DISTINGUISHABLE,
+        f"the difference from {', '.join(unresolved)} may be 0 (highest mean: {leader}): {evidence}",
+        differences,
+        improvement,
+    )
 
 
-def judge_equal(cells: pd.DataFrame, target: float | None) -> tuple[str, str]:
+def judge_equal(cells: pd.DataFrame, target: float | None) -> Verdict:
     """Verdict and evidence on "all schedules score the same (``target``)".
 
     Supported when every pair of intervals overlaps and each contains ``target``.
@@ -184,35 +250,35 @@ def judge_equal(cells: pd.DataFrame, target: float | None) -> tuple[str, str]:
     """
     cells = _in_schedule_order(cells)
     if len(cells) < 2:
-        return NO_DATA, "needs at least two schedules: " + _present(cells)
+        return Verdict(NO_DATA, "needs at least two schedules: " + _present(cells))
     evidence = "; ".join(describe_cell(row) for _, row in cells.iterrows())
     if (cells["n"] < 2).any():
-        return NOT_TESTABLE, f"fewer than 2 seeds, no interval: {evidence}"
+        return Verdict(NOT_TESTABLE, f"fewer than 2 seeds, no interval: {evidence}")
     intervals = [(row["ci_low"], row["ci_high"]) for _, row in cells.iterrows()]
     overlapping = all(intervals_overlap(a, b) for a in intervals for b in intervals)
     on_target = target is None or all(low <= target <= high for low, high in intervals)
-    return (SUPPORTED if overlapping and on_target else CONTRADICTED), evidence
+    return Verdict(SUPPORTED if overlapping and on_target else CONTRADICTED, evidence)
 
 
-def judge_improvement(row: pd.Series | None) -> tuple[str, str]:
-    """Verdict and evidence on "P(schedule > constant) > 0.5" from an aggregate-estimate row.
+def judge_improvement(row: pd.Series | None) -> Verdict:
+    """Verdict on "P(schedule > constant) > 0.5" across tasks from an aggregate-estimate row.
 
     :param row: a ``stats.aggregate_estimates`` row of statistic ``probability_of_improvement``,
         or None when it could not be computed.
     """
     if row is None:
-        return NO_DATA, "no task has runs of both schedules"
-    evidence = (
-        f"P({row['schedule']} > {row['versus']}) = {row['estimate']:.2f} "
-        f"[{row['ci_low']:.2f}, {row['ci_high']:.2f}], {row['n_runs_per_task']} runs per task; tasks: {row['tasks']}"
+        return Verdict(NO_DATA, "no task has runs of both schedules")
+    improvement = (
+        f"P({row['schedule']} > {row['versus']}) {row['estimate']:.2f} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]"
     )
+    evidence = f"{row['n_runs_per_task']} runs per task; tasks: {row['tasks']}"
     if row["n_runs_per_task"] < 2:
-        return NOT_TESTABLE, f"fewer than 2 seeds per task: {evidence}"
+        return Verdict(NOT_TESTABLE, f"fewer than 2 seeds per task: {evidence}", improvement=improvement)
     if row["ci_low"] > 0.5:
-        return SUPPORTED, evidence
+        return Verdict(SUPPORTED, evidence, improvement=improvement)
     if row["ci_high"] < 0.5:
-        return CONTRADICTED, evidence
-    return NOT_DISTINGUISHABLE, f"interval contains 0.5: {evidence}"
+        return Verdict(CONTRADICTED, evidence, improvement=improvement)
+    return Verdict(NOT_DISTINGUISHABLE, f"interval contains 0.5: {evidence}", improvement=improvement)
 
 
 def _in_schedule_order(cells: pd.DataFrame) -> pd.DataFrame:
@@ -226,16 +292,27 @@ def _present(cells: pd.DataFrame) -> str:
 
 def judge_claims(
     summary: pd.DataFrame,
+    runs_table: pd.DataFrame,
     improvement: dict[tuple[str, str], pd.Series | None],
     claims: Sequence[Claim] = PAPER_CLAIMS,
+    *,
+    reps: int = BOOTSTRAP_REPS,
+    aggregate_reps: int = AGGREGATE_REPS,
+    seed: int = DEFAULT_SEED,
 ) -> pd.DataFrame:
     """One verdict per claim, task (or task set) and reading, for one group's runs.
 
     :param summary: ``stats.summarize`` rows of one group.
+    :param runs_table: the group's runs (``metrics.metrics_table`` rows), whose seeds the
+        difference intervals of ``best`` claims resample.
     :param improvement: for ``improves`` claims, the probability-of-improvement row per
         (claim id, schedule), computed on the claim's tasks (None where it could not be); a claim
         with no entry at all (none of its tasks ran) is not judged.
     :param claims: the claims to judge (the paper's, by default).
+    :param reps: resamples of the difference intervals.
+    :param aggregate_reps: resamples of the probability-of-improvement intervals.
+    :param seed: seed of every bootstrap.
+    :returns: rows of ``VERDICT_COLUMNS``.
     """
     group = str(summary["group"].iloc[0]) if len(summary) else ""
     rows = []
@@ -246,15 +323,15 @@ def judge_claims(
                 continue
             for schedule in claim.schedules:
                 estimate = improvement.get((claim.claim_id, schedule))
-                verdict, evidence = judge_improvement(estimate)
+                verdict = judge_improvement(estimate)
                 tasks = ", ".join(claim.tasks) if estimate is None else estimate["tasks"]
                 rows.append(
                     {
                         **base,
                         "env_id": tasks,
                         "metric": "last100",
-                        "verdict": f"{verdict} ({schedule})",
-                        "evidence": evidence,
+                        **asdict(verdict),
+                        "verdict": f"{verdict.verdict} ({schedule})",
                     }
                 )
             continue
@@ -265,11 +342,25 @@ def judge_claims(
                     if cells.empty:
                         continue
                     if claim.kind == "best":
-                        verdict, evidence = judge_best(cells, claim.schedules[0])
+                        values = _seed_values(runs_table, task, reading)
+                        comparisons = compare_schedules(
+                            values, claim.schedules[0], reps=reps, aggregate_reps=aggregate_reps, seed=seed
+                        )
+                        verdict = judge_best(cells, comparisons, claim.schedules[0])
                     else:
-                        verdict, evidence = judge_equal(cells, claim.target)
-                    rows.append({**base, "env_id": task, "metric": reading, "verdict": verdict, "evidence": evidence})
+                        verdict = judge_equal(cells, claim.target)
+                    rows.append({**base, "env_id": task, "metric": reading, **asdict(verdict)})
     return pd.DataFrame(rows, columns=list(VERDICT_COLUMNS))
+
+
+def _seed_values(runs_table: pd.DataFrame, task: str, metric: str) -> dict[str, np.ndarray]:
+    """Per paper schedule with a reading on ``task``, its seeds' values of ``metric``."""
+    cell = runs_table[runs_table["env_id"] == task].dropna(subset=[metric])
+    return {
+        schedule: cell[cell["schedule"] == schedule][metric].to_numpy(dtype=float)
+        for schedule in PAPER_SCHEDULES
+        if (cell["schedule"] == schedule).any()
+    }
 
 
 def improvement_claims(claims: Sequence[Claim] = PAPER_CLAIMS) -> list[Claim]:

@@ -59,10 +59,13 @@ READINGS_NOTE = (
     "eval_last (the final evaluation) is shown beside it for comparison and is not the paper's reading."
 )
 VERDICT_NOTE = (
-    "A claim that a schedule is best is supported when its 95% interval lies above every other "
-    "schedule's, contradicted when another schedule's interval lies above its own, and not "
-    "distinguishable when the intervals overlap; with fewer than 2 seeds there is no interval (not "
-    "testable). Claims on tasks without runs are not listed."
+    "A claim that a schedule X is best is judged from the 95% two-sample percentile bootstrap interval of "
+    "the difference of means, X minus each other schedule (each schedule's seeds resampled independently): "
+    "supported when every difference's interval lies above 0, contradicted when one lies below 0 (X is worse "
+    "than that schedule), otherwise not distinguishable. Beside it, rliable's probability of improvement "
+    "P(X > Y), the chance that a seed of X beats a seed of Y on that task (ties one half), with its 95% "
+    "bootstrap interval. With fewer than 2 seeds there is no interval (not testable). Claims on tasks "
+    "without runs are not listed."
 )
 
 
@@ -138,7 +141,9 @@ def analyze_group(
         runs=list(runs),
         summary=summary,
         cells=table1_cells(summary),
-        verdicts=judge_claims(summary, improvement),
+        verdicts=judge_claims(
+            summary, runs_table, improvement, reps=reps, aggregate_reps=aggregate_reps, seed=seed
+        ),
         aggregates=_concat(aggregate_parts, AGGREGATE_COLUMNS),
         bounds=_concat(bound_parts, BOUND_COLUMNS),
     )
@@ -282,8 +287,14 @@ FIGURE_CAPTIONS = {
 
 
 def _verdict_table(analysis: GroupAnalysis) -> pd.DataFrame:
-    return analysis.verdicts[["statement", "env_id", "metric", "verdict", "evidence"]].rename(
-        columns={"statement": "claim", "env_id": "task"}
+    columns = ["statement", "env_id", "metric", "verdict", "differences", "improvement", "evidence"]
+    return analysis.verdicts[columns].rename(
+        columns={
+            "statement": "claim",
+            "env_id": "task",
+            "differences": "difference of means [95% CI]",
+            "improvement": "probability of improvement [95% CI]",
+        }
     )
 
 

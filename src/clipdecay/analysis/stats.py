@@ -6,13 +6,15 @@
   the probability of improvement of each schedule over ``constant``, and the IQM of min-max
   normalized scores.
 * Between two groups of runs (suites): the difference of means with a two-sample bootstrap interval.
+* Between two schedules on one task (``compare_schedules``, for the verdicts): the same difference
+  interval, and rliable's probability of improvement with its bootstrap interval.
 
 Every bootstrap is seeded (``seed``), so a report is the same each time it is built from the same runs.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -235,6 +237,31 @@ def interquartile_mean(scores: np.ndarray) -> float:
     return float(ordered[cut : ordered.size - cut].mean())
 
 
+def improvement_intervals(
+    pairs: Mapping[tuple[str, str], tuple[np.ndarray, np.ndarray]],
+    reps: int = AGGREGATE_REPS,
+    confidence: float = CONFIDENCE,
+    seed: int = DEFAULT_SEED,
+) -> dict[tuple[str, str], tuple[float, float, float]]:
+    """P(X > Y) per pair with rliable's stratified independent bootstrap interval (each array's
+    runs resampled within each task, independently of the other's; percentile method).
+
+    :param pairs: per (X, Y) the score arrays of X and of Y, shape (runs, tasks), the same tasks;
+        the run counts may differ.
+    :param reps: bootstrap resamples.
+    :param confidence: coverage of the intervals.
+    :param seed: seed of numpy's global generator for the bootstrap (restored afterwards).
+    :returns: per pair (estimate, ci_low, ci_high), in the order of ``pairs``.
+    """
+    if not pairs:
+        return {}
+    points, intervals = _seeded_interval_estimates(dict(pairs), probability_of_improvement, reps, confidence, seed)
+    return {
+        pair: (float(points[pair]), float(np.ravel(intervals[pair])[0]), float(np.ravel(intervals[pair])[1]))
+        for pair in pairs
+    }
+
+
 BOUND_COLUMNS: tuple[str, ...] = ("group", "metric", "env_id", "low", "high")
 AGGREGATE_COLUMNS: tuple[str, ...] = (
     "group",
@@ -296,26 +323,20 @@ def aggregate_estimates(
         )
     if baseline in schedules:
         pairs = {
-            f"{schedule},{baseline}": (scores[schedule], scores[baseline])
-            for schedule in schedules
-            if schedule != baseline
+            (schedule, baseline): (scores[schedule], scores[baseline]) for schedule in schedules if schedule != baseline
         }
-        if pairs:
-            poi_points, poi_intervals = _seeded_interval_estimates(
-                pairs, probability_of_improvement, reps, confidence, seed
+        for (schedule, versus), (estimate, low, high) in improvement_intervals(pairs, reps, confidence, seed).items():
+            rows.append(
+                {
+                    **common,
+                    "statistic": "probability_of_improvement",
+                    "schedule": schedule,
+                    "versus": versus,
+                    "estimate": estimate,
+                    "ci_low": low,
+                    "ci_high": high,
+                }
             )
-            for pair, point in poi_points.items():
-                rows.append(
-                    {
-                        **common,
-                        "statistic": "probability_of_improvement",
-                        "schedule": pair.split(",")[0],
-                        "versus": baseline,
-                        "estimate": float(point),
-                        "ci_low": float(np.ravel(poi_intervals[pair])[0]),
-                        "ci_high": float(np.ravel(poi_intervals[pair])[1]),
-                    }
-                )
     bounds.insert(0, "metric", metric)
     bounds.insert(0, "group", group)
     return pd.DataFrame(rows, columns=list(AGGREGATE_COLUMNS)), bounds
@@ -382,6 +403,75 @@ def group_differences(
                 }
             )
     return pd.DataFrame(rows, columns=list(DIFFERENCE_COLUMNS))
+
+
+COMPARISON_COLUMNS: tuple[str, ...] = (
+    "schedule",
+    "versus",
+    "difference",
+    "ci_low",
+    "ci_high",
+    "improvement",
+    "improvement_low",
+    "improvement_high",
+    "n",
+    "n_versus",
+)
+
+
+def compare_schedules(
+    values: Mapping[str, Sequence[float]],
+    schedule: str,
+    confidence: float = CONFIDENCE,
+    reps: int = BOOTSTRAP_REPS,
+    aggregate_reps: int = AGGREGATE_REPS,
+    seed: int = DEFAULT_SEED,
+) -> pd.DataFrame:
+    """``schedule`` against each other schedule of one task and metric, seeds of each resampled
+    independently (they are independent runs, not pairs).
+
+    Per other schedule: ``difference``, mean(schedule) - mean(other), with its 95% two-sample
+    percentile bootstrap interval (``bootstrap_difference_ci``: ``reps`` resamples, seeded); and
+    ``improvement``, rliable's probability of improvement P(a seed of schedule beats a seed of the
+    other, ties one half) with its stratified bootstrap interval (``improvement_intervals``:
+    ``aggregate_reps`` resamples). Intervals are NaN when either side has fewer than 2 seeds.
+
+    :param values: per schedule, its seeds' values of the metric on the task.
+    :param schedule: the schedule compared with the others.
+    :param confidence: coverage of the intervals.
+    :param reps: resamples of the difference interval.
+    :param aggregate_reps: resamples of the probability-of-improvement interval.
+    :param seed: seed of every bootstrap.
+    :returns: rows of ``COMPARISON_COLUMNS`` in the order of ``values``; none when ``schedule`` is
+        not among them.
+    """
+    if schedule not in values:
+        return pd.DataFrame(columns=list(COMPARISON_COLUMNS))
+    samples = {name: np.asarray(sample, dtype=float).reshape(-1, 1) for name, sample in values.items()}
+    ours = samples[schedule]
+    rivals = [name for name in samples if name != schedule]
+    testable = {(schedule, name): (ours, samples[name]) for name in rivals if min(ours.size, samples[name].size) >= 2}
+    intervals = improvement_intervals(testable, aggregate_reps, confidence, seed)
+    rows = []
+    for name in rivals:
+        theirs = samples[name]
+        low, high = bootstrap_difference_ci(ours[:, 0], theirs[:, 0], confidence, reps, seed)
+        improvement_low, improvement_high = intervals.get((schedule, name), (0.0, np.nan, np.nan))[1:]
+        rows.append(
+            {
+                "schedule": schedule,
+                "versus": name,
+                "difference": float(ours.mean() - theirs.mean()),
+                "ci_low": low,
+                "ci_high": high,
+                "improvement": probability_of_improvement(ours, theirs),
+                "improvement_low": improvement_low,
+                "improvement_high": improvement_high,
+                "n": int(ours.size),
+                "n_versus": int(theirs.size),
+            }
+        )
+    return pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
 
 
 def columnwise_mean_ci(
