@@ -488,6 +488,36 @@ def test_table1_marks_the_best_schedule_per_column_and_the_papers_best() -> None
     assert r"\textbf{-150.0}" in latex and r"with\_underscore \& more" in latex
 
 
+# --- the authors' runs among our seeds ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("value", "below", "tied", "percentile"),
+    [
+        (2.5, 2, 0, 50.0),
+        (2.0, 1, 1, 37.5),  # a tie counts one half: (1 + 0.5) / 4
+        (0.0, 0, 0, 0.0),
+        (9.0, 4, 0, 100.0),
+        (4.0, 3, 1, 87.5),
+    ],
+)
+def test_run_percentiles_place_a_run_among_our_seeds(value, below, tied, percentile) -> None:
+    ours = _table([("A", "linear", k, v) for k, v in enumerate([1.0, 2.0, 3.0, 4.0])])
+    theirs = _table([("A", "linear", 1, value)]).assign(path="logs/ppo/A_1")
+    row = stats.run_percentiles(ours, theirs, ["last100"]).iloc[0]
+    assert (row["run"], row["n"], row["below"], row["tied"]) == ("A_1", 4, below, tied)
+    assert row["percentile"] == pytest.approx(percentile)
+    assert (row["our_mean"], row["our_min"], row["our_max"]) == (2.5, 1.0, 4.0)
+
+
+def test_run_percentiles_without_our_seeds_has_no_percentile() -> None:
+    ours = _table([("A", "linear", 0, 1.0), ("A", "linear", 1, 2.0)])
+    theirs = _table([("A", "unknown", 1, 1.5), ("B", "linear", 1, 1.5)]).assign(path=["A_1", "B_1"])
+    rows = stats.run_percentiles(ours, theirs, ["last100"])
+    assert rows["n"].tolist() == [0, 0] and rows["percentile"].isna().all()
+    assert rows["schedule"].tolist() == ["unknown", "linear"]
+
+
 # --- zoo layout -----------------------------------------------------------------------------------
 
 

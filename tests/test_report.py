@@ -153,6 +153,98 @@ def test_report_is_reproducible(hand_made, tmp_path: Path) -> None:
         assert again[kind].read_text() == written[kind].read_text(), kind
 
 
+# --- the authors' runs -----------------------------------------------------------------------------------
+
+# Our Pendulum-v0 seeds k = 0, 1, 2 return PENDULUM[schedule] + k in every episode; the authors' single
+# run per schedule returns AUTHORS[schedule]: below all our seeds, tied with the middle one, above all.
+PENDULUM = BASES["Pendulum-v0"]
+AUTHORS = {"constant": ("0.2", -300.0), "linear": ("lin_0.2", -189.0), "exponential": ("exp_0.2", -100.0)}
+
+
+@pytest.fixture(scope="module")
+def with_authors(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
+    """Our runs, the authors' folder, and the report written by the CLI with --authors."""
+    root = tmp_path_factory.mktemp("small")
+    runs, authors = root / "runs", root / "authors" / "ppo"
+    for schedule, base in PENDULUM.items():
+        for seed in SEEDS:
+            write_run_dir(
+                runs,
+                "Pendulum-v0",
+                schedule,
+                seed,
+                [base + seed] * 120,
+                update_timesteps=[600, 1200],
+                total_timesteps=1200,
+                evaluations=[(600, base), (1200, base + 1)],
+            )
+    for run_id, (schedule, (clip_range, value)) in enumerate(AUTHORS.items(), start=1):
+        episodes = [(value, 10, 0.1 * (k + 1)) for k in range(120)]
+        write_zoo_run(authors, "Pendulum-v0", run_id, [(1000.0, episodes)], clip_range=clip_range)
+    write_zoo_run(authors, "CartPole-v1", 1, [(1000.0, [(500.0, 500, 1.0)])])  # a task we did not run
+    broken = write_zoo_run(authors, "CartPole-v1", 2, [(1000.0, [(500.0, 500, 1.0)])])
+    (broken / "0.monitor.csv").write_text("r\n")  # no header line: unreadable, listed as excluded
+    out = root / "report"
+    assert cli.main(["report", str(runs), "--out", str(out), "--authors", str(root / "authors")]) == 0
+    return runs, root / "authors", out
+
+
+def test_authors_runs_are_placed_among_our_seeds(with_authors) -> None:
+    _, _, out = with_authors
+    placed = pd.read_csv(out / "authors_percentiles.csv")
+    assert set(placed["env_id"]) == {"Pendulum-v0"}  # the authors' CartPole run: no task of ours
+    assert len(placed) == 3 * 2 and set(placed["metric"]) == {"mean_all", "last100"}
+    by_schedule = placed.groupby("schedule")
+    assert by_schedule["percentile"].unique().map(list).to_dict() == {
+        "constant": [0.0],
+        "linear": [50.0],
+        "exponential": [100.0],
+    }
+    assert by_schedule["run"].first().to_dict() == {
+        "constant": "Pendulum-v0_1",
+        "linear": "Pendulum-v0_2",
+        "exponential": "Pendulum-v0_3",
+    }
+    assert (placed["n"] == 3).all() and (placed["group"] == "paper/sb3").all()
+    linear = placed[placed["schedule"] == "linear"].iloc[0]
+    assert (linear["value"], linear["below"], linear["tied"]) == (-189.0, 1, 1)
+    markdown = (out / "table.md").read_text()
+    assert "### The authors' runs" in markdown and "| -189.0: 50% (1 below, 1 tied) |" in markdown
+    assert "](figures/authors_paper_sb3_Pendulum-v0.png)" in markdown
+    assert "Of the authors' runs:" in markdown and "CartPole-v1_2" in markdown  # the broken one, excluded
+    page = (out / "report.html").read_text()
+    assert "<h3>The authors' runs</h3>" in page and "-189.0: 50% (1 below, 1 tied)" in page
+    assert page.count("data:image/png;base64,") == 5  # the group's four figures and the authors' one
+
+
+def test_authors_figure_has_a_panel_per_schedule(with_authors) -> None:
+    _, _, out = with_authors
+    figures = sorted(path.name for path in (out / "figures").glob("authors_*"))
+    assert figures == ["authors_paper_sb3_Pendulum-v0.png", "authors_paper_sb3_Pendulum-v0.svg"]
+    svg = (out / "figures" / "authors_paper_sb3_Pendulum-v0.svg").read_text()
+    for schedule in PENDULUM:
+        assert f">{schedule}<" in svg  # a panel title per schedule
+    assert svg.count("authors Pendulum-v0_") == 3  # one legend entry per authors' run
+
+
+@pytest.mark.parametrize(
+    ("option", "name", "message"),
+    [
+        ("--authors", "missing", "no such directory"),
+        ("--authors", "empty", "no readable runs"),
+    ],
+)
+def test_cli_report_refuses_bad_authors(with_authors, tmp_path: Path, capsys, option, name, message):
+    runs, _, _ = with_authors
+    path, out = tmp_path / name, tmp_path / "report"
+    if name == "empty":
+        path.mkdir()
+    assert cli.main(["report", str(runs), "--out", str(out), option, str(path)]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith(f"clipdecay: error: {option} {path}: {message}") and len(error.splitlines()) == 1
+    assert not out.exists()  # nothing written
+
+
 # --- bad input ------------------------------------------------------------------------------------
 
 

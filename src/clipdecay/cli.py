@@ -79,6 +79,12 @@ def _parser() -> argparse.ArgumentParser:
         metavar="FOLDER=SCHEDULE",
         help="the schedule of an rl-zoo3 run folder (name or path under RUNS), e.g. CartPole-v1_3=linear; repeatable",
     )
+    report.add_argument(
+        "--authors",
+        type=Path,
+        metavar="PATH",
+        help="an rl-zoo3 folder of the paper authors' runs: drawn over our learning curves, placed among our seeds",
+    )
     return parser
 
 
@@ -217,7 +223,7 @@ def _report(args: argparse.Namespace) -> int:
     formats = [part.strip() for part in args.format.split(",") if part.strip()]
     if not args.runs.is_dir():
         raise UsageError(f"{args.runs}: no such directory")
-    from clipdecay.analysis.report import build_report
+    from clipdecay.analysis.report import ReportInputError, build_report
 
     labels = {}
     for pair in args.schedule_label:
@@ -225,7 +231,16 @@ def _report(args: argparse.Namespace) -> int:
         if not (sep and folder and schedule):
             raise UsageError(f"--schedule-label {pair!r}: expected FOLDER=SCHEDULE, e.g. CartPole-v1_3=linear")
         labels[folder] = schedule
-    written = build_report(args.runs, args.out or args.runs / "report", formats, schedule_labels=labels)
+    try:
+        written = build_report(
+            args.runs,
+            args.out or args.runs / "report",
+            formats,
+            schedule_labels=labels,
+            authors=args.authors,
+        )
+    except ReportInputError as err:  # its message starts with the option's name
+        raise UsageError(f"--{err}") from None
     for kind, path in written.items():
         print(f"{kind:5s} {path}")
     return 0

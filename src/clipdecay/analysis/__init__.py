@@ -8,6 +8,7 @@ A small flat API of functions over runs, arrays and DataFrames (``docs/analysis.
     table = analysis.metrics_table(loaded.runs)          # one row per run: mean_all, last100, ...
     summary = analysis.summarize(table)                  # mean, std, 95% bootstrap CI, n
     analysis.build_report(Path("runs"), Path("runs/report"))
+    analysis.build_report(Path("runs"), Path("out"), authors=Path("logs/ppo"))
 
 The analysis reads files only; it never imports an engine.
 """
@@ -30,6 +31,7 @@ from clipdecay.analysis.stats import (
     compare_schedules,
     group_differences,
     minmax_normalize,
+    run_percentiles,
     score_matrices,
     summarize,
 )
@@ -59,6 +61,7 @@ __all__ = [
     "compare_schedules",
     "group_differences",
     "minmax_normalize",
+    "run_percentiles",
     "score_matrices",
     "summarize",
     "paper_table1",

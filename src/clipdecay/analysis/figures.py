@@ -6,6 +6,8 @@
   done (the paper's Fig. 2); only runs with ``updates.csv``.
 * ``iqm_figure`` and ``improvement_figure``: rliable's interval-estimate and
   probability-of-improvement plots of ``stats.aggregate_estimates``.
+* ``authors_figure``: one task, one panel per schedule: our mean last-100 curve with its band and
+  the paper authors' single run on top.
 
 ``save_figure`` writes PNG and SVG. Figures are ``matplotlib.figure.Figure`` objects bound to the Agg
 canvas, so no GUI backend is touched and importing this module changes no global backend; rliable's
@@ -14,6 +16,7 @@ interval plot, which needs pyplot, is drawn with interactive mode off and closed
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -66,6 +69,26 @@ def _band(ax: Axes, x: np.ndarray, matrix: np.ndarray, schedule: str) -> None:
         ax.fill_between(x, low, high, color=color, alpha=0.2, linewidth=0)
 
 
+def _last100_curve(run: Run, grid: np.ndarray) -> np.ndarray:
+    return last_episodes_mean_at(run.episodes["r"], run.episodes["timestep"], grid)
+
+
+def _mean_curve(ax: Axes, runs: Sequence[Run], grid: np.ndarray, schedule: str) -> None:
+    """The mean last-100 curve of ``runs`` with its 95% band, where every run has finished an episode."""
+    matrix = np.stack([_last100_curve(run, grid) for run in runs])
+    drawn = ~np.isnan(matrix).any(axis=0)
+    if drawn.any():
+        _band(ax, grid[drawn], matrix[:, drawn], schedule)
+
+
+def _label_curve_axes(ax: Axes, title: str) -> None:
+    ax.set_title(title)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("mean return, last 100 episodes")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small")
+
+
 def learning_curves_figure(runs: Sequence[Run], title: str, points: int = GRID_POINTS) -> Figure:
     """Mean over seeds of the last-100 return curve per task and schedule, with a 95% band.
 
@@ -85,23 +108,43 @@ def learning_curves_figure(runs: Sequence[Run], title: str, points: int = GRID_P
         task_runs = [run for run in runs if run.env_id == task]
         grid = np.linspace(0, max(run.total_timesteps for run in task_runs), points + 1)[1:]
         for schedule in schedule_order({run.schedule for run in task_runs}):
-            matrix = np.stack(
-                [
-                    last_episodes_mean_at(run.episodes["r"], run.episodes["timestep"], grid)
-                    for run in task_runs
-                    if run.schedule == schedule
-                ]
-            )
-            drawn = ~np.isnan(matrix).any(axis=0)
-            if drawn.any():
-                _band(ax, grid[drawn], matrix[:, drawn], schedule)
-        ax.set_title(task)
-        ax.set_xlabel("env steps")
-        ax.set_ylabel("mean return, last 100 episodes")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize="small")
+            _mean_curve(ax, [run for run in task_runs if run.schedule == schedule], grid, schedule)
+        _label_curve_axes(ax, task)
     for ax in list(axes.flat)[len(tasks) :]:
         ax.set_visible(False)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+AUTHORS_LINESTYLES = ("--", ":", "-.")  # one per authors' run of a schedule, should there be several
+
+
+def authors_figure(runs: Sequence[Run], authors: Sequence[Run], title: str, points: int = GRID_POINTS) -> Figure:
+    """One task, one panel per schedule: our mean last-100 curve over seeds with its 95% band (as
+    in ``learning_curves_figure``), and each of the authors' runs of that schedule on top (black,
+    dashed; a second run of the same schedule dotted), against env steps on a common grid up to the
+    largest budget of either.
+
+    :param runs: our runs of one task (one group).
+    :param authors: the authors' runs of the same task.
+    :param title: the figure title.
+    :param points: grid points per curve.
+    """
+    schedules = schedule_order({run.schedule for run in [*runs, *authors]})
+    grid = np.linspace(0, max(run.total_timesteps for run in [*runs, *authors]), points + 1)[1:]
+    fig = _agg_figure(4.2 * len(schedules), 3.4)
+    axes = fig.subplots(1, len(schedules), squeeze=False, sharey=True)
+    for ax, schedule in zip(axes.flat, schedules, strict=True):
+        ours = [run for run in runs if run.schedule == schedule]
+        if ours:
+            _mean_curve(ax, ours, grid, schedule)
+        theirs = [run for run in authors if run.schedule == schedule]
+        for run, linestyle in zip(theirs, itertools.cycle(AUTHORS_LINESTYLES), strict=False):
+            curve = _last100_curve(run, grid)
+            drawn = ~np.isnan(curve)
+            ax.plot(grid[drawn], curve[drawn], color="black", linestyle=linestyle, label=f"authors {run.path.name}")
+        _label_curve_axes(ax, schedule)
     fig.suptitle(title)
     fig.tight_layout()
     return fig

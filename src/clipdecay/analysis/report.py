@@ -6,10 +6,14 @@ one set of figures per group), compares groups when there are several, and write
 * ``md``:   ``table.md``  (every table, the verdicts, links to the figures, the exclusions)
 * ``html``: ``report.html`` (self-contained: figures embedded as base64 PNG, no server needed)
 * ``csv``:  ``table1.csv``, ``verdicts.csv``, ``aggregates.csv``, ``normalization_bounds.csv``,
-  ``runs.csv``, ``excluded.csv`` and, with several groups, ``differences.csv``
+  ``runs.csv``, ``excluded.csv``; with several groups ``differences.csv``; with ``authors``
+  ``authors_percentiles.csv``
 * ``tex``:  ``table1.tex`` (one LaTeX table per group)
 
 Figures (PNG and SVG) always go to ``figures/``.
+
+Optional input: ``authors``, a folder of the paper authors' rl-zoo runs, drawn over our learning
+curves and placed among our seeds; it is read and checked before anything is written.
 """
 
 from __future__ import annotations
@@ -35,8 +39,10 @@ from clipdecay.analysis.stats import (
     BOUND_COLUMNS,
     CONFIDENCE,
     DEFAULT_SEED,
+    PERCENTILE_COLUMNS,
     aggregate_estimates,
     group_differences,
+    run_percentiles,
     summarize,
 )
 from clipdecay.analysis.table import (
@@ -67,11 +73,33 @@ VERDICT_NOTE = (
     "bootstrap interval. With fewer than 2 seeds there is no interval (not testable). Claims on tasks "
     "without runs are not listed."
 )
+AUTHORS_METRICS: tuple[str, ...] = ("mean_all", "last100")
+
+
+class ReportInputError(ValueError):
+    """An optional input of ``build_report`` that cannot be used; the message starts with the
+    parameter's name, which is also the name of the ``clipdecay report`` option (``--authors``)."""
+
+    def __init__(self, argument: str, path: Path, problem: str):
+        super().__init__(f"{argument} {path}: {problem}")
+
+
+def file_safe(label: str) -> str:
+    """A label made safe for file names (``paper/sb3`` -> ``paper_sb3``).
+
+    :param label: a group label or task id.
+    """
+    return re.sub(r"[^A-Za-z0-9.-]+", "_", label)
 
 
 @dataclass
 class GroupAnalysis:
-    """Everything reported for one ``suite/engine`` group of runs."""
+    """Everything reported for one ``suite/engine`` group of runs.
+
+    ``authors``: where each of the paper authors' runs falls among this group's seeds
+    (``stats.run_percentiles``), None when no authors' runs were given; ``authors_figures``: the
+    figure of each task with the authors' runs drawn on ours.
+    """
 
     group: str
     runs: list[Run]
@@ -81,11 +109,27 @@ class GroupAnalysis:
     aggregates: pd.DataFrame
     bounds: pd.DataFrame
     figures: dict[str, dict[str, Path]] = field(default_factory=dict)
+    authors: pd.DataFrame | None = None
+    authors_figures: dict[str, dict[str, Path]] = field(default_factory=dict)
 
     @property
     def slug(self) -> str:
         """The group label made safe for file names (``paper/sb3`` -> ``paper_sb3``)."""
-        return re.sub(r"[^A-Za-z0-9.-]+", "_", self.group)
+        return file_safe(self.group)
+
+
+@dataclass
+class ReportContents:
+    """What one report shows, computed once by ``build_report``; each format renders all of it.
+
+    ``authors``: the paper authors' runs (None without them).
+    """
+
+    loaded: LoadedRuns
+    runs_table: pd.DataFrame
+    analyses: list[GroupAnalysis]
+    differences: pd.DataFrame
+    authors: LoadedRuns | None = None
 
 
 def parse_formats(formats: Sequence[str]) -> list[str]:
@@ -171,6 +215,7 @@ def build_report(
     formats: Sequence[str] = FORMATS,
     *,
     schedule_labels: Mapping[str, str] | None = None,
+    authors: Path | None = None,
     seed: int = DEFAULT_SEED,
     reps: int = BOOTSTRAP_REPS,
     aggregate_reps: int = AGGREGATE_REPS,
@@ -181,19 +226,27 @@ def build_report(
     :param out_dir: where the report goes (created if missing).
     :param formats: among ``md``, ``html``, ``csv``, ``tex``.
     :param schedule_labels: schedule per zoo run folder (name or path relative to ``runs_dir``).
+    :param authors: a folder of the paper authors' runs (rl-zoo logs, read by ``load_runs``):
+        per group, their curves drawn on ours and their percentiles among our seeds.
     :param seed: seed of every bootstrap (the same runs give the same report).
     :param reps: resamples of the per-cell bootstrap intervals.
     :param aggregate_reps: resamples of rliable's bootstraps.
     :returns: written files by kind: ``md`` (table.md), ``html`` (report.html), ``csv``
         (table1.csv), ``tex`` (table1.tex), the other CSV files as ``<name>_csv``, ``figures``.
+    :raises ReportInputError: ``authors`` is not a folder with a readable run; raised before
+        anything is written.
     :raises ValueError: an unknown format, or no readable run under ``runs_dir``.
     """
     chosen = parse_formats(formats)
     runs_dir, out_dir = Path(runs_dir), Path(out_dir)
+    if authors is not None and not Path(authors).is_dir():
+        raise ReportInputError("authors", authors, "not a directory" if Path(authors).exists() else "no such directory")
     loaded = load_runs(runs_dir, schedule_labels)
     if not loaded.runs:
-        excluded = f" ({len(loaded.excluded)} excluded: {_excluded_summary(loaded)})" if loaded.excluded else ""
-        raise ValueError(f"{runs_dir}: no readable runs{excluded}")
+        raise ValueError(f"{runs_dir}: no readable runs{_excluded_summary(loaded)}")
+    authors_loaded = load_runs(Path(authors)) if authors is not None else None
+    if authors_loaded is not None and not authors_loaded.runs:
+        raise ReportInputError("authors", authors, f"no readable runs{_excluded_summary(authors_loaded)}")
     runs_table = metrics_table(loaded.runs)
     analyses = []
     for group in sorted(runs_table["group"].unique(), key=lambda label: tuple(label.split("/"))):
@@ -212,17 +265,36 @@ def build_report(
             ignore_index=True,
         )
 
+    if authors_loaded is not None:
+        authors_table = metrics_table(authors_loaded.runs)
+        for analysis in analyses:
+            tasks = {run.env_id for run in analysis.runs}
+            analysis.authors = run_percentiles(
+                runs_table[runs_table["group"] == analysis.group],
+                authors_table[authors_table["env_id"].isin(tasks)],
+                AUTHORS_METRICS,
+            )
+    contents = ReportContents(
+        loaded=loaded,
+        runs_table=runs_table,
+        analyses=analyses,
+        differences=differences,
+        authors=authors_loaded,
+    )
+
     out_dir.mkdir(parents=True, exist_ok=True)
     figure_dir = out_dir / "figures"
     for analysis in analyses:
         analysis.figures = _write_figures(analysis, figure_dir)
+        if authors_loaded is not None:
+            analysis.authors_figures = _write_authors_figures(analysis, authors_loaded.runs, figure_dir)
     written: dict[str, Path] = {"figures": figure_dir}
     if "md" in chosen:
-        written["md"] = _write(out_dir / "table.md", _markdown(loaded, analyses, differences, out_dir))
+        written["md"] = _write(out_dir / "table.md", _markdown(contents, out_dir))
     if "html" in chosen:
-        written["html"] = _write(out_dir / "report.html", _html(loaded, runs_table, analyses, differences))
+        written["html"] = _write(out_dir / "report.html", _html(contents))
     if "csv" in chosen:
-        written.update(_write_csvs(out_dir, loaded, runs_table, analyses, differences))
+        written.update(_write_csvs(out_dir, contents))
     if "tex" in chosen:
         tex = "\n".join(
             table1_latex(analysis.cells, f"{analysis.group}: mean over seeds [95% bootstrap CI] n, and {PAPER_SOURCE}")
@@ -238,9 +310,13 @@ def _write(path: Path, text: str) -> Path:
 
 
 def _excluded_summary(loaded: LoadedRuns) -> str:
-    return "; ".join(
+    """`` (2 excluded: a: failed, boom; ...)``, or nothing when none was excluded."""
+    if not loaded.excluded:
+        return ""
+    listed = "; ".join(
         f"{_relative(item.path, loaded.root)}: {item.status}, {item.reason}" for item in loaded.excluded[:5]
     ) + (" ..." if len(loaded.excluded) > 5 else "")
+    return f" ({len(loaded.excluded)} excluded: {listed})"
 
 
 def _relative(path: Path, root: Path) -> str:
@@ -264,6 +340,21 @@ def _write_figures(analysis: GroupAnalysis, figure_dir: Path) -> dict[str, dict[
     }
 
 
+def _write_authors_figures(
+    analysis: GroupAnalysis, authors: Sequence[Run], figure_dir: Path
+) -> dict[str, dict[str, Path]]:
+    """``figures/authors_<group>_<task>.{png,svg}`` for each task of the group the authors ran."""
+    written = {}
+    for task in task_order({run.env_id for run in analysis.runs}):
+        theirs = [run for run in authors if run.env_id == task]
+        if theirs:
+            fig = figures.authors_figure(
+                [run for run in analysis.runs if run.env_id == task], theirs, f"{analysis.group}: {task}"
+            )
+            written[task] = figures.save_figure(fig, figure_dir, f"authors_{analysis.slug}_{file_safe(task)}")
+    return written
+
+
 FIGURE_CAPTIONS = {
     "learning_curves": (
         "Mean return of the last 100 training episodes against env steps, mean over seeds with a 95% bootstrap band "
@@ -281,6 +372,11 @@ FIGURE_CAPTIONS = {
         "stratified bootstrap intervals (rliable)."
     ),
 }
+AUTHORS_CAPTION = (
+    "{task}: per schedule, our mean return of the last 100 training episodes over seeds with its 95% bootstrap "
+    "band, and the authors' single run (black, dashed), against env steps. The authors' steps are those of their "
+    "finished episodes (their monitor logs hold no step counter), a slight undercount."
+)
 
 
 # --- tables shared by Markdown and HTML ---------------------------------------------------------
@@ -295,6 +391,39 @@ def _verdict_table(analysis: GroupAnalysis) -> pd.DataFrame:
             "differences": "difference of means [95% CI]",
             "improvement": "probability of improvement [95% CI]",
         }
+    )
+
+
+def _authors_note(authors: LoadedRuns) -> str:
+    return (
+        f"The paper authors' runs from {authors.root} ({len(authors.runs)} read, {len(authors.excluded)} excluded: "
+        "listed under Excluded runs), matched to ours by task and schedule. Each cell: the authors' value, then its "
+        "percentile among our seeds (the share of our seeds below it, ties counting one half), how many of our n "
+        "seeds lie below it and how many tie. No percentile where we have no seed of that task and schedule."
+    )
+
+
+def _authors_table(analysis: GroupAnalysis) -> pd.DataFrame:
+    """Rows task x schedule x authors' run, columns our n and one cell per metric."""
+    frame = analysis.authors.copy()
+    if frame.empty:
+        return pd.DataFrame(columns=["task", "schedule", "authors' run", "our n", *AUTHORS_METRICS])
+    frame["cell"] = [
+        f"{value:.1f}" + ("" if pd.isna(pct) else f": {pct:.0f}% ({below} below, {tied} tied)")
+        for value, pct, below, tied in zip(
+            frame["value"], frame["percentile"], frame["below"], frame["tied"], strict=True
+        )
+    ]
+    wide = frame.pivot_table(index=["env_id", "schedule", "run", "n"], columns="metric", values="cell", aggfunc="first")
+    tasks = {task: i for i, task in enumerate(task_order(frame["env_id"].unique()))}
+    schedules = {name: i for i, name in enumerate(schedule_order(frame["schedule"].unique()))}
+    wide = wide.reset_index().sort_values(
+        ["env_id", "schedule", "run"],
+        key=lambda c: c.map(tasks) if c.name == "env_id" else (c.map(schedules) if c.name == "schedule" else c),
+    )
+    metrics = [name for name in AUTHORS_METRICS if name in wide.columns]
+    return wide[["env_id", "schedule", "run", "n", *metrics]].rename(
+        columns={"env_id": "task", "run": "authors' run", "n": "our n"}
     )
 
 
@@ -428,7 +557,12 @@ def markdown_table(frame: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _markdown(loaded: LoadedRuns, analyses: Sequence[GroupAnalysis], differences: pd.DataFrame, out_dir: Path) -> str:
+def _markdown_figure(paths: Mapping[str, Path], caption: str, out_dir: Path) -> str:
+    return f"![{caption}]({paths['png'].relative_to(out_dir).as_posix()})\n\n{caption}\n"
+
+
+def _markdown(contents: ReportContents, out_dir: Path) -> str:
+    loaded = contents.loaded
     parts = [
         "# clipdecay report\n",
         f"Runs from `{loaded.root}`: {len(loaded.runs)} counted, {len(loaded.excluded)} excluded.\n",
@@ -436,7 +570,7 @@ def _markdown(loaded: LoadedRuns, analyses: Sequence[GroupAnalysis], differences
         f"Paper values: {PAPER_SOURCE}. Our cells: mean over seeds [95% percentile bootstrap interval] n=seeds; "
         "bold: best per column.\n",
     ]
-    for analysis in analyses:
+    for analysis in contents.analyses:
         parts += [f"## {analysis.group}\n", "### Table 1\n", table1_markdown(analysis.cells)]
         parts += [
             "### The paper's claims\n",
@@ -452,22 +586,30 @@ def _markdown(loaded: LoadedRuns, analyses: Sequence[GroupAnalysis], differences
                 markdown_table(analysis.bounds.round(2)),
             ]
         for name, paths in analysis.figures.items():
-            parts.append(
-                f"![{FIGURE_CAPTIONS[name]}]({paths['png'].relative_to(out_dir).as_posix()})\n\n{FIGURE_CAPTIONS[name]}\n"
-            )
+            parts.append(_markdown_figure(paths, FIGURE_CAPTIONS[name], out_dir))
         missing = _no_updates(analysis, loaded.root)
         if missing:
             parts.append(
                 "No updates.csv, so no clip-fraction figure, for: " + ", ".join(f"`{p}`" for p in missing) + "\n"
             )
-    if not differences.empty:
+        if contents.authors is not None:
+            parts += [
+                "### The authors' runs\n",
+                _authors_note(contents.authors) + "\n",
+                markdown_table(_authors_table(analysis)),
+            ]
+            for task, paths in analysis.authors_figures.items():
+                parts.append(_markdown_figure(paths, AUTHORS_CAPTION.format(task=task), out_dir))
+    if not contents.differences.empty:
         parts += [
             "## Differences between groups\n",
             DIFFERENCE_NOTE + "\n",
-            markdown_table(_difference_table(differences)),
+            markdown_table(_difference_table(contents.differences)),
         ]
     parts += ["## Runs\n", markdown_table(_wall_summary(loaded)), markdown_table(_versions(loaded))]
     parts += ["## Excluded runs\n", markdown_table(_excluded(loaded)) if loaded.excluded else "None.\n"]
+    if contents.authors is not None and contents.authors.excluded:
+        parts += ["Of the authors' runs:\n", markdown_table(_excluded(contents.authors))]
     return "\n".join(parts)
 
 
@@ -494,19 +636,25 @@ def _image(path: Path) -> str:
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
 
 
-def _html(
-    loaded: LoadedRuns, runs_table: pd.DataFrame, analyses: Sequence[GroupAnalysis], differences: pd.DataFrame
-) -> str:
+def _html_figure(name: str, paths: Mapping[str, Path], caption: str) -> str:
+    return (
+        f'<figure><img alt="{html.escape(name)}" src="{_image(paths["png"])}">'
+        f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+    )
+
+
+def _html(contents: ReportContents) -> str:
     esc = html.escape
+    loaded = contents.loaded
     body = [
         "<h1>clipdecay report</h1>",
-        f"<p>Runs from <code>{esc(str(loaded.root))}</code>: {len(loaded.runs)} counted in {len(analyses)} "
-        f"group(s), {len(loaded.excluded)} excluded (listed in the inventory).</p>",
+        f"<p>Runs from <code>{esc(str(loaded.root))}</code>: {len(loaded.runs)} counted in "
+        f"{len(contents.analyses)} group(s), {len(loaded.excluded)} excluded (listed in the inventory).</p>",
         f'<p class="note">{esc(READINGS_NOTE)}</p>',
         f"<p>Paper values: {esc(PAPER_SOURCE)}. Our cells: mean over seeds [{CONFIDENCE:.0%} percentile bootstrap "
         "interval] n=seeds; bold: best per column, as in the paper.</p>",
     ]
-    for analysis in analyses:
+    for analysis in contents.analyses:
         body += [f"<h2>{esc(analysis.group)}</h2>", "<h3>Table 1</h3>", table1_html(analysis.cells)]
         body += [
             "<h3>The paper's claims</h3>",
@@ -523,10 +671,7 @@ def _html(
             ]
         body.append("<h3>Figures</h3>")
         for name, paths in analysis.figures.items():
-            body.append(
-                f'<figure><img alt="{esc(name)}" src="{_image(paths["png"])}">'
-                f"<figcaption>{esc(FIGURE_CAPTIONS[name])}</figcaption></figure>"
-            )
+            body.append(_html_figure(name, paths, FIGURE_CAPTIONS[name]))
         missing = _no_updates(analysis, loaded.root)
         if missing:
             body.append(
@@ -534,11 +679,19 @@ def _html(
                 + ", ".join(f"<code>{esc(p)}</code>" for p in missing)
                 + ".</p>"
             )
-    if not differences.empty:
+        if contents.authors is not None:
+            body += [
+                "<h3>The authors' runs</h3>",
+                f'<p class="note">{esc(_authors_note(contents.authors))}</p>',
+                _html_frame(_authors_table(analysis)),
+            ]
+            for task, paths in analysis.authors_figures.items():
+                body.append(_html_figure(f"authors {task}", paths, AUTHORS_CAPTION.format(task=task)))
+    if not contents.differences.empty:
         body += [
             "<h2>Differences between groups</h2>",
             f"<p>{esc(DIFFERENCE_NOTE)}</p>",
-            _html_frame(_difference_table(differences)),
+            _html_frame(_difference_table(contents.differences)),
         ]
     body += [
         "<h2>Run inventory</h2>",
@@ -547,9 +700,14 @@ def _html(
         "<h3>Versions</h3>",
         _html_frame(_versions(loaded)),
         "<h3>Runs counted</h3>",
-        _html_frame(_inventory(loaded, runs_table)),
+        _html_frame(_inventory(loaded, contents.runs_table)),
         "<h3>Excluded runs</h3>",
         _html_frame(_excluded(loaded)) if loaded.excluded else "<p>None.</p>",
+    ]
+    if contents.authors is not None and contents.authors.excluded:
+        body += ["<p>Of the authors' runs:</p>", _html_frame(_excluded(contents.authors))]
+    runs_table = contents.runs_table
+    body += [
         "<h3>Metrics per run</h3>",
         _html_frame(runs_table.assign(path=[_relative(Path(p), loaded.root) for p in runs_table["path"]]).round(2)),
     ]
@@ -562,13 +720,8 @@ def _html(
 # --- CSV ------------------------------------------------------------------------------------------
 
 
-def _write_csvs(
-    out_dir: Path,
-    loaded: LoadedRuns,
-    runs_table: pd.DataFrame,
-    analyses: Sequence[GroupAnalysis],
-    differences: pd.DataFrame,
-) -> dict[str, Path]:
+def _write_csvs(out_dir: Path, contents: ReportContents) -> dict[str, Path]:
+    loaded, runs_table, analyses = contents.loaded, contents.runs_table, contents.analyses
     labels = {m.name: m.label for m in METRICS}
     tables = {
         "csv": (
@@ -589,8 +742,10 @@ def _write_csvs(
         ),
         "excluded_csv": ("excluded.csv", _excluded(loaded)),
     }
-    if not differences.empty:
-        tables["differences_csv"] = ("differences.csv", differences)
+    if not contents.differences.empty:
+        tables["differences_csv"] = ("differences.csv", contents.differences)
+    if contents.authors is not None:
+        tables["authors_csv"] = ("authors_percentiles.csv", _concat([a.authors for a in analyses], PERCENTILE_COLUMNS))
     written = {}
     for kind, (name, frame) in tables.items():
         frame.to_csv(out_dir / name, index=False)

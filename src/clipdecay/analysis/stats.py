@@ -8,6 +8,7 @@
 * Between two groups of runs (suites): the difference of means with a two-sample bootstrap interval.
 * Between two schedules on one task (``compare_schedules``, for the verdicts): the same difference
   interval, and rliable's probability of improvement with its bootstrap interval.
+* Where single runs (the paper authors') fall among our seeds: ``run_percentiles``.
 
 Every bootstrap is seeded (``seed``), so a report is the same each time it is built from the same runs.
 """
@@ -15,6 +16,7 @@ Every bootstrap is seeded (``seed``), so a report is the same each time it is bu
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -472,6 +474,65 @@ def compare_schedules(
             }
         )
     return pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
+
+
+PERCENTILE_COLUMNS: tuple[str, ...] = (
+    "group",
+    "env_id",
+    "schedule",
+    "run",
+    "metric",
+    "value",
+    "n",
+    "below",
+    "tied",
+    "percentile",
+    "our_mean",
+    "our_min",
+    "our_max",
+)
+
+
+def run_percentiles(
+    runs_table: pd.DataFrame, others: pd.DataFrame, metrics: Sequence[str] = ("mean_all", "last100")
+) -> pd.DataFrame:
+    """Where each run of ``others`` (e.g. the paper authors' single runs) falls among our seeds of
+    the same task and schedule: per metric, its percentile, the share of our seeds below its value
+    with ties counting one half (``scipy.stats.percentileofscore``, ``kind="mean"``), in percent.
+
+    A run of ``others`` with no seed of ours on its task and schedule gets ``n`` 0 and no percentile.
+
+    :param runs_table: our runs of one group (``metrics.metrics_table`` rows).
+    :param others: the runs placed among ours (``metrics_table`` rows); ``run`` is their folder name.
+    :param metrics: the metric columns.
+    :returns: rows of ``PERCENTILE_COLUMNS``, in the order of ``others`` and ``metrics``.
+    """
+    group = str(runs_table["group"].iloc[0]) if len(runs_table) else ""
+    rows = []
+    for _, other in others.iterrows():
+        cell = runs_table[(runs_table["env_id"] == other["env_id"]) & (runs_table["schedule"] == other["schedule"])]
+        for name in metrics:
+            ours = cell[name].dropna().to_numpy(dtype=float)
+            value = float(other[name])
+            found = ours.size > 0 and not np.isnan(value)
+            rows.append(
+                {
+                    "group": group,
+                    "env_id": other["env_id"],
+                    "schedule": other["schedule"],
+                    "run": Path(other["path"]).name,
+                    "metric": name,
+                    "value": value,
+                    "n": int(ours.size),
+                    "below": int((ours < value).sum()),
+                    "tied": int((ours == value).sum()),
+                    "percentile": float(scipy.stats.percentileofscore(ours, value, kind="mean")) if found else np.nan,
+                    "our_mean": float(ours.mean()) if ours.size else np.nan,
+                    "our_min": float(ours.min()) if ours.size else np.nan,
+                    "our_max": float(ours.max()) if ours.size else np.nan,
+                }
+            )
+    return pd.DataFrame(rows, columns=list(PERCENTILE_COLUMNS))
 
 
 def columnwise_mean_ci(
