@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -516,6 +517,80 @@ def test_run_percentiles_without_our_seeds_has_no_percentile() -> None:
     rows = stats.run_percentiles(ours, theirs, ["last100"])
     assert rows["n"].tolist() == [0, 0] and rows["percentile"].isna().all()
     assert rows["schedule"].tolist() == ["unknown", "linear"]
+
+
+# --- a rerun against a reference table1.csv --------------------------------------------------------
+
+
+def _table1_row(group: str, schedule: str, mean: float, low: float, high: float, n: int = 5) -> dict:
+    cell = {"group": group, "metric": "last100", "schedule": schedule, "env_id": "Acrobot-v1"}
+    return {**cell, "mean": mean, "ci_low": low, "ci_high": high, "n": n}
+
+
+@pytest.mark.parametrize(
+    ("mean", "low", "high", "status", "outside_by"),
+    [
+        (-80.0, -82.0, -78.0, table.INSIDE, 0.0),
+        (-82.0, -82.0, -78.0, table.INSIDE, 0.0),  # the interval is closed
+        (-75.0, -82.0, -78.0, table.ABOVE, 3.0),
+        (-90.0, -82.0, -78.0, table.BELOW, -8.0),
+        (-80.0, math.nan, math.nan, table.NO_REFERENCE_INTERVAL, math.nan),  # a one-seed reference cell
+    ],
+)
+def test_reference_check_per_cell(mean, low, high, status, outside_by) -> None:
+    ours = pd.DataFrame([_table1_row("paper/sb3", "linear", mean, mean - 1, mean + 1)])
+    reference = pd.DataFrame([_table1_row("paper/sb3", "linear", -80.0, low, high)])
+    row = table.reference_check(ours, reference).iloc[0]
+    assert row["status"] == status and row["reference_group"] == "paper/sb3"
+    np.testing.assert_allclose(row["outside_by"], outside_by, equal_nan=True)
+
+
+def test_reference_check_marks_cells_the_reference_lacks() -> None:
+    ours = pd.DataFrame(
+        [_table1_row("paper/jax", "linear", -80.0, -81.0, -79.0), _table1_row("quick/sb3", "linear", 1.0, 0.0, 2.0)]
+    )
+    reference = pd.DataFrame([_table1_row("paper/sb3", "constant", -80.0, -82.0, -78.0)])
+    check = table.reference_check(ours, reference)
+    assert check["status"].tolist() == [table.NOT_IN_REFERENCE] * 2 and check["reference_group"].isna().all()
+
+
+@pytest.mark.parametrize(
+    ("group", "reference_groups", "expected"),
+    [
+        ("paper/jax", ["paper/jax", "paper/sb3"], "paper/jax"),  # the same suite and engine
+        ("paper/jax", ["paper-modern/sb3", "paper/sb3"], "paper/sb3"),  # else the reference engine
+        ("paper/jax", ["paper/torch", "paper/cuda"], "paper/cuda"),  # else the first engine by name
+        ("quick/sb3", ["paper/sb3"], None),
+    ],
+)
+def test_matching_reference_group(group, reference_groups, expected) -> None:
+    assert table.matching_reference_group(group, reference_groups) == expected
+
+
+PAPER_STYLE_TABLE = "metric,schedule,CartPole-v1\nall_training,constant,419.85\n"
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (PAPER_STYLE_TABLE, "not a table1.csv of clipdecay report: no column group, env_id, mean, ci_low, ci_high, n"),
+        ("", "not a table1.csv (EmptyDataError"),
+        (b"\x89PNG\r\n\x1a\n\x00\xff\xfe", "not a table1.csv ("),
+        ("group,metric,schedule,env_id,mean,ci_low,ci_high,n\n", "no cells"),
+        ("group,metric,schedule,env_id,mean,ci_low,ci_high,n\ng,best,linear,A,1,0,2,3\n", "unknown metric best"),
+        ("group,metric,schedule,env_id,mean,ci_low,ci_high,n\ng,last100,linear,A,1,low,2,3\n", "ci_low is not numeric"),
+        (None, "no such file"),
+    ],
+)
+def test_read_table1_csv_refuses_what_is_not_a_table1(tmp_path: Path, content, message) -> None:
+    path = tmp_path / "table1.csv"
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    elif content is not None:
+        path.write_text(content)
+    with pytest.raises(ValueError, match=re.escape(message)) as caught:
+        table.read_table1_csv(path)
+    assert len(str(caught.value).splitlines()) == 1
 
 
 # --- zoo layout -----------------------------------------------------------------------------------

@@ -153,7 +153,7 @@ def test_report_is_reproducible(hand_made, tmp_path: Path) -> None:
         assert again[kind].read_text() == written[kind].read_text(), kind
 
 
-# --- the authors' runs -----------------------------------------------------------------------------------
+# --- the authors' runs and a reference table1.csv ----------------------------------------------------
 
 # Our Pendulum-v0 seeds k = 0, 1, 2 return PENDULUM[schedule] + k in every episode; the authors' single
 # run per schedule returns AUTHORS[schedule]: below all our seeds, tied with the middle one, above all.
@@ -163,7 +163,7 @@ AUTHORS = {"constant": ("0.2", -300.0), "linear": ("lin_0.2", -189.0), "exponent
 
 @pytest.fixture(scope="module")
 def with_authors(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
-    """Our runs, the authors' folder, and the report written by the CLI with --authors."""
+    """Our runs, the authors' folder, and the report written by the CLI with --authors and --reference."""
     root = tmp_path_factory.mktemp("small")
     runs, authors = root / "runs", root / "authors" / "ppo"
     for schedule, base in PENDULUM.items():
@@ -184,8 +184,17 @@ def with_authors(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, 
     write_zoo_run(authors, "CartPole-v1", 1, [(1000.0, [(500.0, 500, 1.0)])])  # a task we did not run
     broken = write_zoo_run(authors, "CartPole-v1", 2, [(1000.0, [(500.0, 500, 1.0)])])
     (broken / "0.monitor.csv").write_text("r\n")  # no header line: unreadable, listed as excluded
+    # the reference: this very report's table1.csv with three cells changed
+    build_report(runs, root / "first", formats=["csv"], reps=2_000, aggregate_reps=100)
+    reference = pd.read_csv(root / "first" / "table1.csv")
+    key = reference.set_index(["metric", "schedule"]).index
+    reference.loc[key == ("last100", "linear"), ["ci_low", "ci_high"]] = [-100.0, -90.0]
+    reference.loc[key == ("curve_mean", "exponential"), ["ci_low", "ci_high"]] = np.nan
+    reference = reference[key != ("mean_all", "constant")]
+    reference.to_csv(root / "reference.csv", index=False)
     out = root / "report"
-    assert cli.main(["report", str(runs), "--out", str(out), "--authors", str(root / "authors")]) == 0
+    arguments = ["--authors", str(root / "authors"), "--reference", str(root / "reference.csv")]
+    assert cli.main(["report", str(runs), "--out", str(out), *arguments]) == 0
     return runs, root / "authors", out
 
 
@@ -227,17 +236,37 @@ def test_authors_figure_has_a_panel_per_schedule(with_authors) -> None:
     assert svg.count("authors Pendulum-v0_") == 3  # one legend entry per authors' run
 
 
+def test_reference_check_says_which_cells_lie_outside(with_authors) -> None:
+    _, _, out = with_authors
+    check = pd.read_csv(out / "reference_check.csv").set_index(["metric", "schedule"])
+    assert len(check) == 5 * 3  # every cell of ours
+    assert check.loc[("last100", "linear"), "status"] == "below"
+    assert check.loc[("last100", "linear"), "outside_by"] == pytest.approx(-189.0 - -100.0)
+    assert check.loc[("curve_mean", "exponential"), "status"] == "no interval"
+    assert check.loc[("mean_all", "constant"), "status"] == "not in reference"
+    inside = check[check["status"] == "inside"]
+    assert len(inside) == 12 and (inside["outside_by"] == 0).all()
+    summary = "12 of 15 cells inside the reference interval; 1 below, 1 no interval, 1 not in reference."
+    for page in ((out / "table.md").read_text(), (out / "report.html").read_text()):
+        assert "Check against the reference" in page and summary in page
+    assert "below by 89.0" in (out / "table.md").read_text()
+
+
 @pytest.mark.parametrize(
     ("option", "name", "message"),
     [
+        ("--reference", "paper_table1.csv", "not a table1.csv of clipdecay report: no column group"),
+        ("--reference", "missing.csv", "no such file"),
         ("--authors", "missing", "no such directory"),
         ("--authors", "empty", "no readable runs"),
     ],
 )
-def test_cli_report_refuses_bad_authors(with_authors, tmp_path: Path, capsys, option, name, message):
+def test_cli_report_refuses_bad_authors_and_reference(with_authors, tmp_path: Path, capsys, option, name, message):
     runs, _, _ = with_authors
     path, out = tmp_path / name, tmp_path / "report"
-    if name == "empty":
+    if name == "paper_table1.csv":  # the paper's own table, not a report's
+        path.write_text("metric,schedule,CartPole-v1\nall_training,constant,419.85\n")
+    elif name == "empty":
         path.mkdir()
     assert cli.main(["report", str(runs), "--out", str(out), option, str(path)]) == 2
     error = capsys.readouterr().err.strip()

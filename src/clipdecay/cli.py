@@ -85,6 +85,12 @@ def _parser() -> argparse.ArgumentParser:
         metavar="PATH",
         help="an rl-zoo3 folder of the paper authors' runs: drawn over our learning curves, placed among our seeds",
     )
+    report.add_argument(
+        "--reference",
+        type=Path,
+        metavar="TABLE1_CSV",
+        help="a table1.csv of an earlier report: says per cell whether our mean lies inside its interval",
+    )
     return parser
 
 
@@ -238,6 +244,7 @@ def _report(args: argparse.Namespace) -> int:
             formats,
             schedule_labels=labels,
             authors=args.authors,
+            reference=args.reference,
         )
     except ReportInputError as err:  # its message starts with the option's name
         raise UsageError(f"--{err}") from None

@@ -8,7 +8,7 @@ A small flat API of functions over runs, arrays and DataFrames (``docs/analysis.
     table = analysis.metrics_table(loaded.runs)          # one row per run: mean_all, last100, ...
     summary = analysis.summarize(table)                  # mean, std, 95% bootstrap CI, n
     analysis.build_report(Path("runs"), Path("runs/report"))
-    analysis.build_report(Path("runs"), Path("out"), authors=Path("logs/ppo"))
+    analysis.build_report(Path("runs"), Path("out"), authors=Path("logs/ppo"), reference=Path("table1.csv"))
 
 The analysis reads files only; it never imports an engine.
 """
@@ -35,7 +35,14 @@ from clipdecay.analysis.stats import (
     score_matrices,
     summarize,
 )
-from clipdecay.analysis.table import paper_table1, table1_cells, table1_latex, table1_markdown
+from clipdecay.analysis.table import (
+    paper_table1,
+    read_table1_csv,
+    reference_check,
+    table1_cells,
+    table1_latex,
+    table1_markdown,
+)
 
 __all__ = [
     "PAPER_CLAIMS",
@@ -65,6 +72,8 @@ __all__ = [
     "score_matrices",
     "summarize",
     "paper_table1",
+    "read_table1_csv",
+    "reference_check",
     "table1_cells",
     "table1_latex",
     "table1_markdown",

@@ -7,13 +7,14 @@ one set of figures per group), compares groups when there are several, and write
 * ``html``: ``report.html`` (self-contained: figures embedded as base64 PNG, no server needed)
 * ``csv``:  ``table1.csv``, ``verdicts.csv``, ``aggregates.csv``, ``normalization_bounds.csv``,
   ``runs.csv``, ``excluded.csv``; with several groups ``differences.csv``; with ``authors``
-  ``authors_percentiles.csv``
+  ``authors_percentiles.csv``; with ``reference`` ``reference_check.csv``
 * ``tex``:  ``table1.tex`` (one LaTeX table per group)
 
 Figures (PNG and SVG) always go to ``figures/``.
 
-Optional input: ``authors``, a folder of the paper authors' rl-zoo runs, drawn over our learning
-curves and placed among our seeds; it is read and checked before anything is written.
+Optional inputs: ``authors``, a folder of the paper authors' rl-zoo runs, drawn over our learning
+curves and placed among our seeds; ``reference``, a committed ``table1.csv`` whose intervals our
+means are checked against. Both are read and checked before anything is written.
 """
 
 from __future__ import annotations
@@ -46,7 +47,14 @@ from clipdecay.analysis.stats import (
     summarize,
 )
 from clipdecay.analysis.table import (
+    ABOVE,
+    BELOW,
+    INSIDE,
+    NO_REFERENCE_INTERVAL,
+    NOT_IN_REFERENCE,
     PAPER_SOURCE,
+    read_table1_csv,
+    reference_check,
     schedule_order,
     table1_cells,
     table1_html,
@@ -122,7 +130,8 @@ class GroupAnalysis:
 class ReportContents:
     """What one report shows, computed once by ``build_report``; each format renders all of it.
 
-    ``authors``: the paper authors' runs (None without them).
+    ``authors``: the paper authors' runs (None without them); ``reference_check``: our cells against
+    the reference table (``table.reference_check``; None without a reference).
     """
 
     loaded: LoadedRuns
@@ -130,6 +139,7 @@ class ReportContents:
     analyses: list[GroupAnalysis]
     differences: pd.DataFrame
     authors: LoadedRuns | None = None
+    reference_check: pd.DataFrame | None = None
 
 
 def parse_formats(formats: Sequence[str]) -> list[str]:
@@ -216,6 +226,7 @@ def build_report(
     *,
     schedule_labels: Mapping[str, str] | None = None,
     authors: Path | None = None,
+    reference: Path | None = None,
     seed: int = DEFAULT_SEED,
     reps: int = BOOTSTRAP_REPS,
     aggregate_reps: int = AGGREGATE_REPS,
@@ -228,17 +239,20 @@ def build_report(
     :param schedule_labels: schedule per zoo run folder (name or path relative to ``runs_dir``).
     :param authors: a folder of the paper authors' runs (rl-zoo logs, read by ``load_runs``):
         per group, their curves drawn on ours and their percentiles among our seeds.
+    :param reference: a ``table1.csv`` of an earlier report: per cell, whether our mean lies
+        inside its interval.
     :param seed: seed of every bootstrap (the same runs give the same report).
     :param reps: resamples of the per-cell bootstrap intervals.
     :param aggregate_reps: resamples of rliable's bootstraps.
     :returns: written files by kind: ``md`` (table.md), ``html`` (report.html), ``csv``
         (table1.csv), ``tex`` (table1.tex), the other CSV files as ``<name>_csv``, ``figures``.
-    :raises ReportInputError: ``authors`` is not a folder with a readable run; raised before
-        anything is written.
+    :raises ReportInputError: ``authors`` is not a folder with a readable run, or ``reference``
+        is not a ``table1.csv``; raised before anything is written.
     :raises ValueError: an unknown format, or no readable run under ``runs_dir``.
     """
     chosen = parse_formats(formats)
     runs_dir, out_dir = Path(runs_dir), Path(out_dir)
+    reference_table = _read_reference(Path(reference)) if reference is not None else None
     if authors is not None and not Path(authors).is_dir():
         raise ReportInputError("authors", authors, "not a directory" if Path(authors).exists() else "no such directory")
     loaded = load_runs(runs_dir, schedule_labels)
@@ -280,6 +294,11 @@ def build_report(
         analyses=analyses,
         differences=differences,
         authors=authors_loaded,
+        reference_check=(
+            None
+            if reference_table is None
+            else reference_check(pd.concat([a.cells for a in analyses], ignore_index=True), reference_table)
+        ),
     )
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -307,6 +326,13 @@ def build_report(
 def _write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
+
+
+def _read_reference(path: Path) -> pd.DataFrame:
+    try:
+        return read_table1_csv(path)
+    except ValueError as err:
+        raise ReportInputError("reference", path, str(err)) from None
 
 
 def _excluded_summary(loaded: LoadedRuns) -> str:
@@ -425,6 +451,40 @@ def _authors_table(analysis: GroupAnalysis) -> pd.DataFrame:
     return wide[["env_id", "schedule", "run", "n", *metrics]].rename(
         columns={"env_id": "task", "run": "authors' run", "n": "our n"}
     )
+
+
+REFERENCE_NOTE = (
+    "Each of our means against the 95% interval of the same suite, task, schedule and reading in the reference "
+    "table1.csv (the same suite and engine, else the same suite on sb3, else on another engine), with how far "
+    "outside it lies when it does. The reference interval is of the reference's mean: a faithful rerun's mean, "
+    "itself noisy, lands inside it less often than 95% (about 83% with as many seeds as the reference)."
+)
+
+
+def _reference_summary(check: pd.DataFrame) -> str:
+    counts = check["status"].value_counts()
+    outside = (ABOVE, BELOW, NO_REFERENCE_INTERVAL, NOT_IN_REFERENCE)
+    parts = ", ".join(f"{counts[status]} {status}" for status in outside if status in counts)
+    return f"{counts.get(INSIDE, 0)} of {len(check)} cells inside the reference interval" + (
+        f"; {parts}." if parts else "."
+    )
+
+
+def _reference_table(check: pd.DataFrame) -> pd.DataFrame:
+    frame = check.copy()
+    frame["ours"] = [f"{mean:.1f} n={n}" for mean, n in zip(frame["mean"], frame["n"], strict=True)]
+    columns = ("reference_mean", "reference_ci_low", "reference_ci_high", "reference_n")
+    reference = zip(*(frame[column] for column in columns), strict=True)
+    frame["reference interval"] = [
+        "" if pd.isna(m) else f"{m:.1f} [{lo:.1f}, {hi:.1f}] n={n}" for m, lo, hi, n in reference
+    ]
+    frame["check"] = [
+        f"{status} by {abs(by):.1f}" if status != INSIDE and not pd.isna(by) else status
+        for status, by in zip(frame["status"], frame["outside_by"], strict=True)
+    ]
+    return frame[
+        ["group", "reference_group", "metric", "env_id", "schedule", "ours", "reference interval", "check"]
+    ].rename(columns={"reference_group": "reference", "metric": "reading", "env_id": "task"})
 
 
 def _quote_table(analysis: GroupAnalysis) -> pd.DataFrame:
@@ -606,6 +666,13 @@ def _markdown(contents: ReportContents, out_dir: Path) -> str:
             DIFFERENCE_NOTE + "\n",
             markdown_table(_difference_table(contents.differences)),
         ]
+    if contents.reference_check is not None:
+        parts += [
+            "## Check against the reference\n",
+            REFERENCE_NOTE + "\n",
+            _reference_summary(contents.reference_check) + "\n",
+            markdown_table(_reference_table(contents.reference_check)),
+        ]
     parts += ["## Runs\n", markdown_table(_wall_summary(loaded)), markdown_table(_versions(loaded))]
     parts += ["## Excluded runs\n", markdown_table(_excluded(loaded)) if loaded.excluded else "None.\n"]
     if contents.authors is not None and contents.authors.excluded:
@@ -693,6 +760,13 @@ def _html(contents: ReportContents) -> str:
             f"<p>{esc(DIFFERENCE_NOTE)}</p>",
             _html_frame(_difference_table(contents.differences)),
         ]
+    if contents.reference_check is not None:
+        body += [
+            "<h2>Check against the reference</h2>",
+            f'<p class="note">{esc(REFERENCE_NOTE)}</p>',
+            f"<p>{esc(_reference_summary(contents.reference_check))}</p>",
+            _html_frame(_reference_table(contents.reference_check)),
+        ]
     body += [
         "<h2>Run inventory</h2>",
         "<h3>Time and budget</h3>",
@@ -746,6 +820,8 @@ def _write_csvs(out_dir: Path, contents: ReportContents) -> dict[str, Path]:
         tables["differences_csv"] = ("differences.csv", contents.differences)
     if contents.authors is not None:
         tables["authors_csv"] = ("authors_percentiles.csv", _concat([a.authors for a in analyses], PERCENTILE_COLUMNS))
+    if contents.reference_check is not None:
+        tables["reference_csv"] = ("reference_check.csv", contents.reference_check)
     written = {}
     for kind, (name, frame) in tables.items():
         frame.to_csv(out_dir / name, index=False)
