@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= runs
 
-.PHONY: install test reproduce clean
+.PHONY: install test reproduce reproduce-classic clean
 
 install: $(STAMP)
 
@@ -28,6 +28,16 @@ reproduce: $(STAMP)
 	$(BIN)/clipdecay run quick --out $(OUT)
 	$(BIN)/clipdecay report $(OUT)/quick --out $(OUT)/quick/report
 	@echo "report: $(OUT)/quick/report/report.html"
+
+# The classic-control part of the paper's grid (CartPole-v1, Acrobot-v1, Pendulum-v0; 3 schedules x
+# 10 seeds; both suites) on the jax engine, and its report checked cell by cell against the committed
+# results/report/table1.csv. About 45 minutes on two cores at the jax engine's measured group speeds
+# (README, "The jax engine: speed"); resumable like `reproduce`.
+reproduce-classic: $(STAMP)
+	$(BIN)/clipdecay run paper --envs CartPole-v1 Acrobot-v1 Pendulum-v0 --seeds 10 --engine jax --out $(OUT)
+	$(BIN)/clipdecay run paper-modern --envs CartPole-v1 Acrobot-v1 Pendulum-v0 --seeds 10 --engine jax --out $(OUT)
+	$(BIN)/clipdecay report $(OUT) --out $(OUT)/report --reference results/report/table1.csv
+	@echo "report: $(OUT)/report/report.html"
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info

@@ -274,6 +274,27 @@ def test_cli_report_refuses_bad_authors_and_reference(with_authors, tmp_path: Pa
     assert not out.exists()  # nothing written
 
 
+def test_makefile_reproduce_classic_runs_valid_commands(tmp_path: Path) -> None:
+    if shutil.which("make") is None:
+        pytest.skip("no make on PATH")
+    root = Path(__file__).parent.parent
+    command = ["make", "-n", "-C", str(root), "reproduce-classic", f"OUT={tmp_path}"]
+    dry = subprocess.run(command, capture_output=True, text=True, check=True)
+    commands = [line.split()[1:] for line in dry.stdout.splitlines() if line.startswith(".venv/bin/clipdecay ")]
+    parsed = [cli._parser().parse_args(arguments) for arguments in commands]
+    assert [(a.command, getattr(a, "suite", None)) for a in parsed] == [
+        ("run", "paper"),
+        ("run", "paper-modern"),
+        ("report", None),
+    ]
+    for run in parsed[:2]:
+        assert run.envs == ["CartPole-v1", "Acrobot-v1", "Pendulum-v0"]
+        assert (run.seeds, run.engine, run.out) == (10, "jax", tmp_path)
+    report = parsed[2]
+    assert (report.runs, report.out) == (tmp_path, tmp_path / "report")
+    assert report.reference == Path("results/report/table1.csv")
+
+
 # --- bad input ------------------------------------------------------------------------------------
 
 
