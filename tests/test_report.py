@@ -98,6 +98,18 @@ def test_verdicts_follow_the_intervals(hand_made) -> None:
         assert paper[("linear-best-all-training-classic", "Pendulum-v0", reading)] == "contradicted"
     # on CartPole the three schedules overlap (500 + seed for all): not distinguishable
     assert paper[("linear-best-all-training-classic", "CartPole-v1", "mean_all")] == "not distinguishable"
+    # beside each verdict: the differences and probabilities of improvement it rests on
+    (row,) = [
+        row
+        for _, row in verdicts.iterrows()
+        if (row["group"], row["claim"]) == ("paper/sb3", "exponential-best-last100-pendulum")
+    ]
+    assert row["differences"].startswith("exponential − constant +50.0 [")
+    assert "; exponential − linear +40.0 [" in row["differences"]
+    assert row["improvement"] == (
+        "P(exponential > constant) 1.00 [1.00, 1.00]; P(exponential > linear) 1.00 [1.00, 1.00]"
+    )
+    assert "| probability of improvement [95% CI] |" in written["md"].read_text()
     modern = verdicts[verdicts["group"] == "paper-modern/sb3"].set_index(["claim", "env_id", "metric"])["verdict"]
     assert modern[("all-equal-500-last100-cartpole", "CartPole-v1", "last100")] == "contradicted"  # 510, not 500
 
@@ -139,6 +151,148 @@ def test_report_is_reproducible(hand_made, tmp_path: Path) -> None:
     again = build_report(root, tmp_path / "again", formats=["csv"])
     for kind in ("csv", "aggregates_csv", "differences_csv"):
         assert again[kind].read_text() == written[kind].read_text(), kind
+
+
+# --- the authors' runs and a reference table1.csv ----------------------------------------------------
+
+# Our Pendulum-v0 seeds k = 0, 1, 2 return PENDULUM[schedule] + k in every episode; the authors' single
+# run per schedule returns AUTHORS[schedule]: below all our seeds, tied with the middle one, above all.
+PENDULUM = BASES["Pendulum-v0"]
+AUTHORS = {"constant": ("0.2", -300.0), "linear": ("lin_0.2", -189.0), "exponential": ("exp_0.2", -100.0)}
+
+
+@pytest.fixture(scope="module")
+def with_authors(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
+    """Our runs, the authors' folder, and the report written by the CLI with --authors and --reference."""
+    root = tmp_path_factory.mktemp("small")
+    runs, authors = root / "runs", root / "authors" / "ppo"
+    for schedule, base in PENDULUM.items():
+        for seed in SEEDS:
+            write_run_dir(
+                runs,
+                "Pendulum-v0",
+                schedule,
+                seed,
+                [base + seed] * 120,
+                update_timesteps=[600, 1200],
+                total_timesteps=1200,
+                evaluations=[(600, base), (1200, base + 1)],
+            )
+    for run_id, (schedule, (clip_range, value)) in enumerate(AUTHORS.items(), start=1):
+        episodes = [(value, 10, 0.1 * (k + 1)) for k in range(120)]
+        write_zoo_run(authors, "Pendulum-v0", run_id, [(1000.0, episodes)], clip_range=clip_range)
+    write_zoo_run(authors, "CartPole-v1", 1, [(1000.0, [(500.0, 500, 1.0)])])  # a task we did not run
+    broken = write_zoo_run(authors, "CartPole-v1", 2, [(1000.0, [(500.0, 500, 1.0)])])
+    (broken / "0.monitor.csv").write_text("r\n")  # no header line: unreadable, listed as excluded
+    # the reference: this very report's table1.csv with three cells changed
+    build_report(runs, root / "first", formats=["csv"], reps=2_000, aggregate_reps=100)
+    reference = pd.read_csv(root / "first" / "table1.csv")
+    key = reference.set_index(["metric", "schedule"]).index
+    reference.loc[key == ("last100", "linear"), ["ci_low", "ci_high"]] = [-100.0, -90.0]
+    reference.loc[key == ("curve_mean", "exponential"), ["ci_low", "ci_high"]] = np.nan
+    reference = reference[key != ("mean_all", "constant")]
+    reference.to_csv(root / "reference.csv", index=False)
+    out = root / "report"
+    arguments = ["--authors", str(root / "authors"), "--reference", str(root / "reference.csv")]
+    assert cli.main(["report", str(runs), "--out", str(out), *arguments]) == 0
+    return runs, root / "authors", out
+
+
+def test_authors_runs_are_placed_among_our_seeds(with_authors) -> None:
+    _, _, out = with_authors
+    placed = pd.read_csv(out / "authors_percentiles.csv")
+    assert set(placed["env_id"]) == {"Pendulum-v0"}  # the authors' CartPole run: no task of ours
+    assert len(placed) == 3 * 2 and set(placed["metric"]) == {"mean_all", "last100"}
+    by_schedule = placed.groupby("schedule")
+    assert by_schedule["percentile"].unique().map(list).to_dict() == {
+        "constant": [0.0],
+        "linear": [50.0],
+        "exponential": [100.0],
+    }
+    assert by_schedule["run"].first().to_dict() == {
+        "constant": "Pendulum-v0_1",
+        "linear": "Pendulum-v0_2",
+        "exponential": "Pendulum-v0_3",
+    }
+    assert (placed["n"] == 3).all() and (placed["group"] == "paper/sb3").all()
+    linear = placed[placed["schedule"] == "linear"].iloc[0]
+    assert (linear["value"], linear["below"], linear["tied"]) == (-189.0, 1, 1)
+    markdown = (out / "table.md").read_text()
+    assert "### The authors' runs" in markdown and "| -189.0: 50% (1 below, 1 tied) |" in markdown
+    assert "](figures/authors_paper_sb3_Pendulum-v0.png)" in markdown
+    assert "Of the authors' runs:" in markdown and "CartPole-v1_2" in markdown  # the broken one, excluded
+    page = (out / "report.html").read_text()
+    assert "<h3>The authors' runs</h3>" in page and "-189.0: 50% (1 below, 1 tied)" in page
+    assert page.count("data:image/png;base64,") == 5  # the group's four figures and the authors' one
+
+
+def test_authors_figure_has_a_panel_per_schedule(with_authors) -> None:
+    _, _, out = with_authors
+    figures = sorted(path.name for path in (out / "figures").glob("authors_*"))
+    assert figures == ["authors_paper_sb3_Pendulum-v0.png", "authors_paper_sb3_Pendulum-v0.svg"]
+    svg = (out / "figures" / "authors_paper_sb3_Pendulum-v0.svg").read_text()
+    for schedule in PENDULUM:
+        assert f">{schedule}<" in svg  # a panel title per schedule
+    assert svg.count("authors Pendulum-v0_") == 3  # one legend entry per authors' run
+
+
+def test_reference_check_says_which_cells_lie_outside(with_authors) -> None:
+    _, _, out = with_authors
+    check = pd.read_csv(out / "reference_check.csv").set_index(["metric", "schedule"])
+    assert len(check) == 5 * 3  # every cell of ours
+    assert check.loc[("last100", "linear"), "status"] == "below"
+    assert check.loc[("last100", "linear"), "outside_by"] == pytest.approx(-189.0 - -100.0)
+    assert check.loc[("curve_mean", "exponential"), "status"] == "no interval"
+    assert check.loc[("mean_all", "constant"), "status"] == "not in reference"
+    inside = check[check["status"] == "inside"]
+    assert len(inside) == 12 and (inside["outside_by"] == 0).all()
+    summary = "12 of 15 cells inside the reference interval; 1 below, 1 no interval, 1 not in reference."
+    for page in ((out / "table.md").read_text(), (out / "report.html").read_text()):
+        assert "Check against the reference" in page and summary in page
+    assert "below by 89.0" in (out / "table.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("option", "name", "message"),
+    [
+        ("--reference", "paper_table1.csv", "not a table1.csv of clipdecay report: no column group"),
+        ("--reference", "missing.csv", "no such file"),
+        ("--authors", "missing", "no such directory"),
+        ("--authors", "empty", "no readable runs"),
+    ],
+)
+def test_cli_report_refuses_bad_authors_and_reference(with_authors, tmp_path: Path, capsys, option, name, message):
+    runs, _, _ = with_authors
+    path, out = tmp_path / name, tmp_path / "report"
+    if name == "paper_table1.csv":  # the paper's own table, not a report's
+        path.write_text("metric,schedule,CartPole-v1\nall_training,constant,419.85\n")
+    elif name == "empty":
+        path.mkdir()
+    assert cli.main(["report", str(runs), "--out", str(out), option, str(path)]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith(f"clipdecay: error: {option} {path}: {message}") and len(error.splitlines()) == 1
+    assert not out.exists()  # nothing written
+
+
+def test_makefile_reproduce_classic_runs_valid_commands(tmp_path: Path) -> None:
+    if shutil.which("make") is None:
+        pytest.skip("no make on PATH")
+    root = Path(__file__).parent.parent
+    command = ["make", "-n", "-C", str(root), "reproduce-classic", f"OUT={tmp_path}"]
+    dry = subprocess.run(command, capture_output=True, text=True, check=True)
+    commands = [line.split()[1:] for line in dry.stdout.splitlines() if line.startswith(".venv/bin/clipdecay ")]
+    parsed = [cli._parser().parse_args(arguments) for arguments in commands]
+    assert [(a.command, getattr(a, "suite", None)) for a in parsed] == [
+        ("run", "paper"),
+        ("run", "paper-modern"),
+        ("report", None),
+    ]
+    for run in parsed[:2]:
+        assert run.envs == ["CartPole-v1", "Acrobot-v1", "Pendulum-v0"]
+        assert (run.seeds, run.engine, run.out) == (10, "jax", tmp_path)
+    report = parsed[2]
+    assert (report.runs, report.out) == (tmp_path, tmp_path / "report")
+    assert report.reference == Path("results/report/table1.csv")
 
 
 # --- bad input ------------------------------------------------------------------------------------

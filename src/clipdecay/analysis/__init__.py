@@ -8,6 +8,7 @@ A small flat API of functions over runs, arrays and DataFrames (``docs/analysis.
     table = analysis.metrics_table(loaded.runs)          # one row per run: mean_all, last100, ...
     summary = analysis.summarize(table)                  # mean, std, 95% bootstrap CI, n
     analysis.build_report(Path("runs"), Path("runs/report"))
+    analysis.build_report(Path("runs"), Path("out"), authors=Path("logs/ppo"), reference=Path("table1.csv"))
 
 The analysis reads files only; it never imports an engine.
 """
@@ -27,12 +28,21 @@ from clipdecay.analysis.stats import (
     aggregate_estimates,
     bootstrap_difference_ci,
     bootstrap_mean_ci,
+    compare_schedules,
     group_differences,
     minmax_normalize,
+    run_percentiles,
     score_matrices,
     summarize,
 )
-from clipdecay.analysis.table import paper_table1, table1_cells, table1_latex, table1_markdown
+from clipdecay.analysis.table import (
+    paper_table1,
+    read_table1_csv,
+    reference_check,
+    table1_cells,
+    table1_latex,
+    table1_markdown,
+)
 
 __all__ = [
     "PAPER_CLAIMS",
@@ -55,11 +65,15 @@ __all__ = [
     "aggregate_estimates",
     "bootstrap_difference_ci",
     "bootstrap_mean_ci",
+    "compare_schedules",
     "group_differences",
     "minmax_normalize",
+    "run_percentiles",
     "score_matrices",
     "summarize",
     "paper_table1",
+    "read_table1_csv",
+    "reference_check",
     "table1_cells",
     "table1_latex",
     "table1_markdown",
