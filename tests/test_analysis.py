@@ -437,7 +437,8 @@ def test_zoo_folder_import_merges_monitors_in_time_order(tmp_path: Path) -> None
         ("0.2", "constant"),
         ("lin_0.2", "linear"),
         ("linear_0.4", "linear"),
-        ("exp_0.2", "exponential"),
+        ("exp_0.2", "linear"),  # rl-zoo trains every '<name>_<x>' string as a linear schedule
+        ("constant_0.2", "linear"),
         ("lin_1e-3", "linear"),
         ("something", None),
         (True, None),
