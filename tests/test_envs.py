@@ -1,5 +1,8 @@
 """Environments: Pendulum-v0's integration order, the wrapper stack, raw episode returns."""
 
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -42,6 +45,27 @@ def test_pendulum_v0_moves_the_angle_with_the_unclipped_speed() -> None:
 def test_pendulum_v0_has_the_200_step_limit() -> None:
     check_env_id(PENDULUM_V0)
     assert gym.spec(PENDULUM_V0).max_episode_steps == 200
+
+
+def fresh_python(code: str) -> str:
+    """The stdout of ``code`` run in a new interpreter (nothing imported or registered before)."""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    return done.stdout.strip()
+
+
+def test_importing_clipdecay_envs_registers_pendulum_v0() -> None:
+    made = fresh_python(
+        "import gymnasium as gym, clipdecay.envs\n"
+        "env = gym.make('Pendulum-v0')\n"
+        "print(type(env.unwrapped).__name__, env.spec.max_episode_steps, env.spec.entry_point)"
+    )
+    assert made == "PendulumV0Env 200 clipdecay.envs:PendulumV0Env"
+
+
+def test_importing_clipdecay_stays_light() -> None:
+    heavy = ("torch", "stable_baselines3", "gymnasium", "numpy", "pandas", "matplotlib")
+    loaded = fresh_python(f"import sys, clipdecay; print([m for m in {heavy!r} if m in sys.modules])")
+    assert loaded == "[]"
 
 
 def test_unknown_env_id_suggests() -> None:

@@ -12,7 +12,9 @@ Wrapper stack, inside out (the order matters):
    where ``info["TimeLimit.truncated"]`` is set; removing the flag makes a time-limit cut a terminal
    state, which is what SB3 0.10/0.11 (the paper's) did.
 
-``Pendulum-v0`` is registered here: gym < 0.21's pendulum, which integrates the angle with the new
+``Pendulum-v0`` is registered when this module is imported (the Gymnasium convention for a package
+of environments: ``import clipdecay.envs`` then ``gymnasium.make("Pendulum-v0")``, or rl-zoo3's
+``--gym-packages clipdecay.envs``): gym < 0.21's pendulum, which integrates the angle with the new
 angular velocity *before* clipping it to ``max_speed`` (Pendulum-v1 clips first). The PyBullet ids
 come from ``pybullet_envs_gymnasium``, imported on first use.
 """
@@ -60,10 +62,8 @@ class PendulumV0Env(PendulumEnv):
         return self._get_obs(), -costs, False, False, {}
 
 
-@functools.cache
-def _register() -> None:
-    if PENDULUM_V0 not in gym.registry:
-        gym.register(id=PENDULUM_V0, entry_point=PendulumV0Env, max_episode_steps=200)
+if PENDULUM_V0 not in gym.registry:
+    gym.register(id=PENDULUM_V0, entry_point="clipdecay.envs:PendulumV0Env", max_episode_steps=200)
 
 
 @functools.cache
@@ -73,7 +73,6 @@ def _register_pybullet() -> None:
 
 def check_env_id(env_id: str) -> None:
     """Raise ``ValueError`` naming close matches when ``env_id`` is no registered Gymnasium id."""
-    _register()
     if env_id not in gym.registry and "Bullet" in env_id:
         _register_pybullet()
     if env_id in gym.registry:
