@@ -1,4 +1,4 @@
-"""``clipdecay``: train one run, run a suite's grid, list it, write the report.
+"""clipdecay: train one run, run a suite's grid, list suites and runs, write the report.
 
 Every input is checked before any training starts; a bad one is a one-line error and exit code 2.
 A run that fails while training exits with 1 (its ``result.json`` holds the traceback).
@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import functools
 import sys
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -30,7 +31,7 @@ def _parser() -> argparse.ArgumentParser:
     train = commands.add_parser("train", help="train one run with a suite's hyperparameters for the task")
     train.add_argument("--env", required=True, help="a task of the suite, or any Gymnasium id (suite defaults)")
     train.add_argument("--schedule", required=True, help="a schedule of the suite: constant, linear, exponential")
-    train.add_argument("--seed", type=int, required=True)
+    train.add_argument("--seed", type=int, default=0, help="the run's seed (default: 0)")
     train.add_argument("--suite", default="paper", help="a packaged suite's name or a suite file (default: paper)")
     train.add_argument("--timesteps", type=int, help="total env steps (default: the suite's budget)")
     train.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output root (default: runs)")
@@ -54,7 +55,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output root (default: runs)")
     run.add_argument("--engine", help="training engine (default: the suite's)")
     run.add_argument("--executor", choices=runner.EXECUTORS, default="local", help="local processes or Ray")
-    run.add_argument("--ray-address", help="join this Ray cluster (auto: the one `ray start` made here)")
+    run.add_argument("--ray-address", help="join this Ray cluster (auto: the one 'ray start' made here)")
     run.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field; repeatable"
     )
@@ -66,7 +67,7 @@ def _parser() -> argparse.ArgumentParser:
     listing = commands.add_parser("list", help="the packaged suites, or the runs of one suite and their status")
     listing.add_argument("suite", nargs="?", help="a packaged suite's name or a suite file")
     listing.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output root to read run status from")
-    listing.add_argument("--as-train-args", action="store_true", help="one line of `clipdecay train` arguments per run")
+    listing.add_argument("--as-train-args", action="store_true", help="one line of clipdecay train arguments per run")
 
     report = commands.add_parser("report", help="Table 1, figures and report.html from a directory of runs")
     report.add_argument("runs", type=Path, help="a directory of run directories (or of rl-zoo3 logs)")
@@ -199,7 +200,7 @@ def _list(args: argparse.Namespace) -> int:
     if args.suite is None:
         for name in packaged_suites():
             suite = load_suite(name)
-            print(f"{name:14s} {suite!r}\n{'':14s} {suite.description}")
+            print(f"{name}: {suite.description}\n{textwrap.indent(suite.describe(), '  ')}\n")
         return 0
     suite = load_suite(args.suite)
     for spec in suite.expand():

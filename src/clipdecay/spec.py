@@ -322,8 +322,38 @@ class Suite:
             for seed in seed_list
         ]
 
+    def describe(self) -> str:
+        """Plain text: the grid's size, its tasks, and each schedule's type and parameters per task."""
+        runs = len(self.tasks) * len(self.schedules) * self.seeds
+        lines = [
+            f"{self._grid_size()} = {counted(runs, 'run')}, engine {self.engine}",
+            f"tasks: {', '.join(self.tasks)}",
+            "schedules:",
+        ]
+        width = max(map(len, self.schedules))
+        for schedule in self.schedules:
+            tasks_by_parameters: dict[str, list[str]] = {}
+            for env_id in self.tasks:
+                fields = dict(self.spec(env_id, schedule, seed=0).clip_range)
+                parameters = ", ".join([str(fields.pop("type")), *(f"{key} {value:g}" for key, value in fields.items())])
+                tasks_by_parameters.setdefault(parameters, []).append(env_id)
+            for index, (parameters, env_ids) in enumerate(tasks_by_parameters.items()):
+                where = f" on {', '.join(env_ids)}" if len(tasks_by_parameters) > 1 else ""
+                lines.append(f"  {schedule if index == 0 else '':{width}}  {parameters}{where}")
+        return "\n".join(lines)
+
+    def _grid_size(self) -> str:
+        return " x ".join(
+            [counted(len(self.tasks), "task"), counted(len(self.schedules), "schedule"), counted(self.seeds, "seed")]
+        )
+
     def __repr__(self) -> str:
-        return f"Suite({self.name!r}: {len(self.tasks)} tasks x {len(self.schedules)} schedules x {self.seeds} seeds)"
+        return f"Suite({self.name!r}: {self._grid_size()})"
+
+
+def counted(count: int, noun: str) -> str:
+    """``1 task``, ``6 tasks``: a count and its noun, plural unless the count is one."""
+    return f"{count} {noun}" if count == 1 else f"{count} {noun}s"
 
 
 def packaged_suites() -> list[str]:
