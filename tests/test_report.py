@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import html
+import json
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -242,21 +245,62 @@ def _headless(browser: str, profile: Path, *arguments: str) -> subprocess.Comple
     return subprocess.run([browser, *flags, *arguments], capture_output=True, text=True, timeout=120, check=False)
 
 
+# Injected into a copy of report.html: measures every table and the box it lies in (its nearest
+# .table-scroll wrapper, else its parent) and writes the numbers into <body data-measured>.
+MEASURE_SCRIPT = """<script>
+const viewport = document.documentElement.clientWidth;
+const tables = Array.from(document.querySelectorAll("table"), (table) => {
+  const box = table.closest(".table-scroll") || table.parentElement;
+  const edges = box.getBoundingClientRect();
+  return {
+    head: table.innerText.slice(0, 40),
+    box_left: edges.left, box_right: edges.right, box_width: box.clientWidth,
+    table_width: table.getBoundingClientRect().width,
+    box_scrolls: ["auto", "scroll"].includes(getComputedStyle(box).overflowX),
+  };
+});
+document.body.dataset.measured = JSON.stringify(
+  {viewport: viewport, page_width: document.documentElement.scrollWidth, tables: tables});
+</script>"""
+
+
+def _layout(browser: str, page: Path, profile: Path, width: int) -> dict:
+    """The table measurements of ``page`` laid out in a ``width``-pixel-wide headless window."""
+    measured = page.with_name(f"measured_{page.name}")
+    measured.write_text(page.read_text().replace("</body>", MEASURE_SCRIPT + "</body>"))
+    dom = _headless(browser, profile, f"--window-size={width},2000", "--dump-dom", measured.resolve().as_uri()).stdout
+    found = re.search(r'data-measured="([^"]*)"', dom)
+    assert found, dom[-2000:]
+    return json.loads(html.unescape(found[1]))
+
+
 @pytest.mark.skipif(
     _chromium() is None, reason="no chromium / google-chrome on PATH: report.html not opened in a browser"
 )
-def test_report_html_renders_in_headless_chromium(hand_made, tmp_path: Path) -> None:
+@pytest.mark.parametrize("width", [1280, 800])
+def test_report_html_renders_and_fits_the_window_in_headless_chromium(hand_made, tmp_path: Path, width: int) -> None:
     _, written = hand_made
     browser, url = _chromium(), written["html"].resolve().as_uri()
-    shot = tmp_path / "shot.png"
-    _headless(browser, tmp_path / "profile-1", f"--screenshot={shot}", "--window-size=1280,2000", url)
+    shot = tmp_path / f"report_{width}.png"
+    _headless(browser, tmp_path / "profile-1", f"--screenshot={shot}", f"--window-size={width},2000", url)
     pixels = mpimg.imread(shot)[..., :3]
-    assert pixels.shape[:2] == (2000, 1280)
+    assert pixels.shape[:2] == (2000, width)
     assert pixels.std() > 0.05  # not blank, not one color
     assert (pixels.min(axis=2) < 0.5).mean() > 0.01  # some dark ink: text and lines
-    dom = _headless(browser, tmp_path / "profile-2", "--dump-dom", url).stdout
+    dom = _headless(browser, tmp_path / "profile-2", f"--window-size={width},2000", "--dump-dom", url).stdout
     assert '<table class="table1">' in dom and "paper <b>-170.76</b>" in dom
     assert dom.count("<img") == 8
+    layout = _layout(browser, written["html"], tmp_path / "profile-3", width)
+    viewport = layout["viewport"]  # the window's width less its vertical scroll bar
+    assert width - 20 <= viewport <= width and len(layout["tables"]) >= 10
+    assert layout["page_width"] <= viewport  # the page never scrolls sideways: nothing sticks out of it
+    for table in layout["tables"]:
+        assert 0 <= table["box_left"] and table["box_right"] <= viewport, table  # every box lies in the window
+    too_wide = [table for table in layout["tables"] if table["table_width"] > table["box_width"] + 1]
+    if width == 800:  # the metrics of every run are wider than 800 px: the check below has work to do
+        assert too_wide, "no table is wider than its box at 800 px"
+    for table in too_wide:
+        assert table["box_scrolls"], table  # a table wider than its box scrolls inside it, never cut off
 
 
 # --- a small real run ------------------------------------------------------------------------------------

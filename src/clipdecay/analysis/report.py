@@ -463,8 +463,10 @@ def _markdown(loaded: LoadedRuns, analyses: Sequence[GroupAnalysis], differences
 # --- HTML -----------------------------------------------------------------------------------------
 
 _STYLE = """
-body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1400px; color: #222; }
-table { border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }
+body { font-family: system-ui, sans-serif; margin: 2em auto; padding: 0 1em; max-width: 1400px; color: #222; }
+.table-scroll { overflow-x: auto; margin: 1em 0; }
+table { border-collapse: collapse; font-size: 0.9em; }
+p, code, figcaption { overflow-wrap: anywhere; }
 th, td { border: 1px solid #bbb; padding: 0.3em 0.5em; vertical-align: top; text-align: left; }
 thead th { background: #eef; }
 table.table1 td { text-align: right; white-space: nowrap; }
@@ -476,7 +478,12 @@ figcaption { font-size: 0.9em; color: #444; }
 
 
 def _html_frame(frame: pd.DataFrame) -> str:
-    return frame.to_html(index=False, escape=True, na_rep="", border=0, classes="data")
+    return _scrolling(frame.to_html(index=False, escape=True, na_rep="", border=0, classes="data"))
+
+
+def _scrolling(table: str) -> str:
+    """A table in a box as wide as the page that scrolls sideways when the table is wider."""
+    return f'<div class="table-scroll">{table}</div>'
 
 
 def _image(path: Path) -> str:
@@ -496,7 +503,7 @@ def _html(
         "interval] n=seeds; bold: best per column, as in the paper.</p>",
     ]
     for analysis in analyses:
-        body += [f"<h2>{esc(analysis.group)}</h2>", "<h3>Table 1</h3>", table1_html(analysis.cells)]
+        body += [f"<h2>{esc(analysis.group)}</h2>", "<h3>Table 1</h3>", _scrolling(table1_html(analysis.cells))]
         body += [
             "<h3>The paper's claims</h3>",
             f'<p class="note">{esc(VERDICT_NOTE)}</p>',
