@@ -21,6 +21,7 @@ from stable_baselines3.common.monitor import load_results
 import clipdecay
 from clipdecay import cli
 from clipdecay.analysis import load, metrics
+from clipdecay.analysis.table import PAPER_TASKS
 from clipdecay.schedules import ConstantClip, ExponentialClip, LinearClip
 from test_analysis import write_zoo_run
 
@@ -31,14 +32,7 @@ needs_authors_logs = pytest.mark.skipif(
 )
 # the authors' run counter: _1 const, _2 lin, _3 exp (authors-logs/README.md)
 AUTHORS_SCHEDULES = {1: "constant", 2: "linear", 3: "exponential"}
-AUTHORS_TASKS = (
-    "CartPole-v1",
-    "Pendulum-v0",
-    "Acrobot-v1",
-    "HopperBulletEnv-v0",
-    "Walker2DBulletEnv-v0",
-    "HalfCheetahBulletEnv-v0",
-)
+AUTHORS_TASKS = PAPER_TASKS  # the six tasks of the paper's Table 1
 
 
 def assert_metrics_equal_sb3s_reading(run: load.Run) -> None:

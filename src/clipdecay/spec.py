@@ -335,7 +335,8 @@ class Suite:
             tasks_by_parameters: dict[str, list[str]] = {}
             for env_id in self.tasks:
                 fields = dict(self.spec(env_id, schedule, seed=0).clip_range)
-                parameters = ", ".join([str(fields.pop("type")), *(f"{key} {value:g}" for key, value in fields.items())])
+                kind = str(fields.pop("type"))
+                parameters = ", ".join([kind, *(f"{key} {value:g}" for key, value in fields.items())])
                 tasks_by_parameters.setdefault(parameters, []).append(env_id)
             for index, (parameters, env_ids) in enumerate(tasks_by_parameters.items()):
                 where = f" on {', '.join(env_ids)}" if len(tasks_by_parameters) > 1 else ""

@@ -51,6 +51,7 @@ _SCHEDULE_WORDS = {  # folder-name tokens and args.yml's `schedule` (the authors
     "expo": "exponential",
     "exp": "exponential",
 }
+_NUMBER = r"[0-9.e+-]+"
 CLIP_FIT_TOLERANCE = 1e-3  # fit_clip_schedule: largest distance of a logged clip range, relative to eps0
 # updates.csv columns from SB3's TensorBoard scalars: (tag, sign); entropy is minus SB3's entropy loss
 _TENSORBOARD_UPDATE_TAGS: dict[str, tuple[str, float]] = {
@@ -131,7 +132,8 @@ def load_runs(root: Path, schedule_labels: Mapping[str, str] | None = None) -> L
 
     :param root: a folder searched recursively; it may itself be one run directory.
     :param schedule_labels: for zoo folders, the schedule of a run folder, keyed by the folder's
-        name (``CartPole-v1_3``) or its path relative to ``root``; it wins over ``config.yml``.
+        name (``CartPole-v1_3``) or its path relative to ``root``; it wins over what the folder's
+        own files say.
     :returns: the counted runs (sorted by group, task, schedule, seed) and the excluded ones.
     """
     root = Path(root)
@@ -346,8 +348,6 @@ def schedule_from_zoo_clip_range(clip_range: Any) -> str | None:
         return "constant"
     return "linear" if re.fullmatch(rf"[a-z]+_{_NUMBER}", text) else None
 
-
-_NUMBER = r"[0-9.e+-]+"
 
 
 def schedule_from_folder(relative_path: Path) -> str | None:
@@ -604,9 +604,10 @@ def _zoo_schedule(
                 f"follow {fitted!r}"
             ]
         notes.append("TensorBoard train/clip_range follows no constant, linear or exponential (alpha 0.99) schedule")
-    named = _SCHEDULE_WORDS.get(str((args or {}).get("schedule", "")).lower())
+    schedule_arg = (args or {}).get("schedule")
+    named = _SCHEDULE_WORDS.get(str(schedule_arg).lower())
     if named:
-        return named, [*notes, f"schedule {named!r} from args.yml schedule={(args or {})['schedule']!r}"]
+        return named, [*notes, f"schedule {named!r} from args.yml schedule={schedule_arg!r}"]
     clip_range = (config or {}).get("clip_range")
     named = schedule_from_zoo_clip_range(clip_range)
     if named:
