@@ -55,3 +55,18 @@ def test_a_missing_csv_is_named() -> None:
     with pytest.raises(FileNotFoundError, match="monitor.csv"):
         rundir.read_monitor("/nonexistent/run")
     assert rundir.read_evaluations("/nonexistent/run") is None
+
+
+def test_the_report_loader_counts_a_compressed_run(tmp_path) -> None:
+    from clipdecay.analysis import load_runs
+    from clipdecay.spec import load_suite
+
+    spec = load_suite("quick").spec("CartPole-v1", "linear", 0)
+    spec.run_dir(tmp_path).parent.mkdir(parents=True)
+    run = finished_run(spec.run_dir(tmp_path))
+    rundir.write_spec(run, spec.to_json(), {})
+    plain = load_runs(tmp_path).runs
+    rundir.compress(run)
+    (packed,) = load_runs(tmp_path).runs
+    assert len(plain) == 1 and packed.episodes["r"].tolist() == plain[0].episodes["r"].tolist() == [9.0, 12.0]
+    assert packed.updates is not None and packed.evaluations is not None

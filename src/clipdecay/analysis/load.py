@@ -193,12 +193,13 @@ def load_run_dir(run_dir: Path) -> Run:
     if result.get("status") != "done":
         first_line = str(result.get("error") or "no error message").strip().splitlines()
         raise _NotCounted("failed", f"status {result.get('status')!r}: {first_line[0] if first_line else ''}")
-    if not (run_dir / rundir.MONITOR_FILE).exists():
+    monitor_path = rundir.csv_path(run_dir, rundir.MONITOR_FILE)  # plain or gzipped (rundir.compress)
+    if monitor_path is None:
         raise UnreadableRun(f"{rundir.MONITOR_FILE} is missing")
-    header = pd.read_csv(run_dir / rundir.MONITOR_FILE, skiprows=1, nrows=0)
+    header = pd.read_csv(monitor_path, skiprows=1, nrows=0)
     _require_columns(header, ("r", "l", "t", *rundir.MONITOR_EXTRA_COLUMNS), rundir.MONITOR_FILE)
     monitor = rundir.read_monitor(run_dir)
-    updates = rundir.read_updates(run_dir) if (run_dir / rundir.UPDATES_FILE).exists() else None
+    updates = rundir.read_updates(run_dir) if rundir.csv_path(run_dir, rundir.UPDATES_FILE) else None
     notes = []
     if updates is None:
         notes.append(f"no {rundir.UPDATES_FILE}: no clip-fraction curve for this run")
