@@ -323,11 +323,9 @@ def test_fields_the_engine_cannot_honour_are_named(overrides, field) -> None:
         check_spec(jax_spec("CartPole-v1", **overrides))
 
 
-def test_other_engines_and_tensorboard_are_refused(tmp_path) -> None:
+def test_other_engines_are_refused() -> None:
     with pytest.raises(ValueError, match="engine"):
         check_spec(load_suite("paper").spec("CartPole-v1", "linear", 0))
-    with pytest.raises(ValueError, match="tensorboard_log"):
-        train(jax_spec("CartPole-v1", **CARTPOLE), tmp_path, tensorboard_log="tb")
 
 
 def test_cli_trains_with_the_jax_engine(tmp_path) -> None:

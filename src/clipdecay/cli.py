@@ -93,8 +93,6 @@ def _train(args: argparse.Namespace) -> int:
     if args.env not in suite.tasks:
         print(f"note: {args.env} is not a task of suite {suite.name!r}; using the suite's defaults", file=sys.stderr)
     if args.tensorboard is not None:
-        if spec.engine != "sb3":
-            raise UsageError(f"--tensorboard: only the sb3 engine writes TensorBoard logs (engine: {spec.engine})")
         try:
             import tensorboard  # noqa: F401
         except ImportError:

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from clipdecay.spec import RunSpec
 
 GROUP_VARYING_FIELDS = ("seed", "schedule", "clip_range")
 """The only fields in which the members of one ``train_group`` call may differ."""
@@ -26,6 +29,12 @@ def _engine_module(engine: str) -> Any:
 def get_train(engine: str) -> Callable[..., Any]:
     """The ``train`` function of ``engine`` (imported on demand: an engine's libraries are heavy)."""
     return _engine_module(engine).train
+
+
+def tensorboard_name(spec: RunSpec) -> str:
+    """The TensorBoard run of ``spec``: SB3 writes ``<tensorboard_log>/<this>_<n>/`` (n = 1, 2, ... per
+    rerun), the same for every engine, so one TensorBoard shows the engines' runs side by side."""
+    return f"{spec.suite}_{spec.engine}_{spec.env_id}_{spec.schedule}_seed{spec.seed}"
 
 
 def get_train_group(engine: str) -> Callable[..., Any] | None:

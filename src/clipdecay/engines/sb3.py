@@ -28,6 +28,7 @@ from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.utils import safe_mean
 
 from clipdecay import rundir
+from clipdecay.engines import tensorboard_name
 from clipdecay.envs import make_vec_env
 from clipdecay.spec import RunSpec
 
@@ -192,7 +193,8 @@ def train(
     :param spec: the run.
     :param run_dir: the run directory (normally ``spec.run_dir(out)``, prepared by ``rundir.prepare``).
     :param progress: called after every update (see ``ProgressFn``), e.g. to draw a progress bar.
-    :param tensorboard_log: also write SB3's usual TensorBoard logs under this directory.
+    :param tensorboard_log: also write SB3's usual TensorBoard logs under this directory, in
+        ``<tensorboard_log>/<engines.tensorboard_name(spec)>_<n>/``.
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -211,7 +213,7 @@ def train(
         model.learn(
             total_timesteps=spec.total_timesteps,
             callback=callbacks,
-            tb_log_name=f"{spec.env_id}_{spec.schedule}_seed{spec.seed}",
+            tb_log_name=tensorboard_name(spec),
         )
         env.close()
         returns = rundir.read_monitor(run_dir)["r"].to_numpy()

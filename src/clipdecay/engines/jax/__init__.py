@@ -137,24 +137,6 @@ def eval_key(spec: RunSpec) -> jax.Array:
     return jax.random.fold_in(jax.random.PRNGKey(spec.seed), EVAL_STREAM)
 
 
-def update_row(update: int, info: Any, fps: int) -> dict[str, Any]:
-    """An updates.csv row from one member's ``ppo.UpdateInfo`` (host numpy values)."""
-    return {
-        "update": update,
-        "timestep": None,  # filled by the caller
-        "progress_remaining": float(info.progress_remaining),
-        "clip_range": float(info.clip_range),
-        "clip_fraction": float(info.clip_fraction),
-        "approx_kl": float(info.approx_kl),
-        "entropy": float(info.entropy),
-        "policy_loss": float(info.policy_loss),
-        "value_loss": float(info.value_loss),
-        "learning_rate": float(info.learning_rate),
-        "explained_variance": float(info.explained_variance),
-        "fps": fps,
-    }
-
-
 # --- the public entry points --------------------------------------------------------------------
 
 
@@ -171,10 +153,9 @@ def train(
     :param run_dir: the run directory (normally ``spec.run_dir(out)``, prepared by ``rundir.prepare``).
     :param progress: called after every update with the updates.csv row plus ``total_timesteps`` and
         ``last100`` (the mean of the last 100 episodes, or None), e.g. to draw a progress bar.
-    :param tensorboard_log: not supported by this engine; must be None (the CLI passes it).
+    :param tensorboard_log: also write SB3's TensorBoard scalars (SB3's names and steps) under this
+        directory, in ``<tensorboard_log>/<engines.tensorboard_name(spec)>_<n>/`` (``files.py``).
     """
-    if tensorboard_log is not None:
-        raise ValueError("tensorboard_log: the jax engine writes no TensorBoard logs; leave it None")
     _train(
         [spec],
         [Path(run_dir)],
@@ -183,6 +164,7 @@ def train(
         else lambda rows, files, _: progress(
             {**rows[0], "total_timesteps": spec.total_timesteps, "last100": files[0].last100}
         ),
+        tensorboard_log,
     )
 
 
@@ -217,12 +199,18 @@ def train_group(specs: Sequence[RunSpec], run_dirs: Sequence[Path], progress: Pr
     _train(list(specs), [Path(d) for d in run_dirs], None if progress is None else group_progress)
 
 
-def _train(specs: list[RunSpec], run_dirs: list[Path], on_update: Callable[..., None] | None) -> None:
+def _train(
+    specs: list[RunSpec],
+    run_dirs: list[Path],
+    on_update: Callable[..., None] | None,
+    tensorboard_log: str | Path | None = None,
+) -> None:
     check_group(specs)
     versions = library_versions()
     host = not is_jax_env(specs[0].env_id)
     files = [
-        RunFiles(spec, run_dir, versions, write_monitor=not host) for spec, run_dir in zip(specs, run_dirs, strict=True)
+        RunFiles(spec, run_dir, versions, write_monitor=not host, tensorboard_log=tensorboard_log)
+        for spec, run_dir in zip(specs, run_dirs, strict=True)
     ]
     try:
         if host:
@@ -309,9 +297,7 @@ def _train_compiled(specs: list[RunSpec], files: list[RunFiles], on_update: Call
                     start_step + (int(step) + 1) * config.n_envs,
                     int(env_index),
                 )
-            row = {**update_row(index + 1, jax.tree.map(operator.itemgetter(m), out.info), fps), "timestep": timestep}
-            member_files.update(row)
-            rows.append(row)
+            rows.append(member_files.update(index + 1, timestep, jax.tree.map(operator.itemgetter(m), out.info), fps))
             if not out.finite[m]:
                 alive[m] = False
                 member_files.failed(FloatingPointError(f"parameters are not finite after update {index + 1}"))

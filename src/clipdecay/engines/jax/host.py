@@ -108,7 +108,7 @@ def _compiled(config: ppo.Config, learner: ppo.Learner, member: ppo.Member) -> t
 
 def train_host(files: RunFiles, on_update: Callable[..., None] | None) -> None:
     """Train ``files.spec`` on its host-stepped vector env, writing ``files`` as training goes."""
-    from clipdecay.engines.jax import member_of, update_row
+    from clipdecay.engines.jax import member_of
 
     spec = files.spec
     env = make_vec_env(spec, monitor_path=files.run_dir / rundir.MONITOR_FILE)
@@ -150,7 +150,7 @@ def train_host(files: RunFiles, on_update: Callable[..., None] | None) -> None:
             new_obs, rewards, dones, infos = env.step(env_action)
             num_timesteps += n_envs
             calls += 1
-            files.returns_seen([info["episode"]["r"] for info in infos if "episode" in info])
+            files.episodes_seen([(info["episode"]["r"], info["episode"]["l"]) for info in infos if "episode" in info])
             if eval_every and calls % eval_every == 0:
                 sync_envs_normalization(env, eval_env)
                 files.evaluation(num_timesteps, *evaluate(eval_env, predict, params, spec.eval_episodes))
@@ -177,8 +177,7 @@ def train_host(files: RunFiles, on_update: Callable[..., None] | None) -> None:
         learner, info = learn(learner, rollout, jnp.int32(num_timesteps), member, learn_key)
         info = jax.device_get(info)
         fps = int(num_timesteps / max(time.time() - started, 1e-9))
-        row = {**update_row(index + 1, info, fps), "timestep": num_timesteps}
-        files.update(row)
+        row = files.update(index + 1, num_timesteps, info, fps)
         if not bool(finite(learner.params)):
             env.close()
             files.failed(FloatingPointError(f"parameters are not finite after update {index + 1}"))

@@ -285,6 +285,7 @@ class Batch(NamedTuple):
 
 
 class LossInfo(NamedTuple):
+    loss: jax.Array
     policy_loss: jax.Array
     value_loss: jax.Array
     entropy: jax.Array
@@ -314,6 +315,7 @@ def ppo_loss(
     loss = policy_loss - config.ent_coef * mean_entropy + config.vf_coef * value_loss  # entropy_loss = -mean(entropy)
 
     info = LossInfo(
+        loss=loss,
         policy_loss=policy_loss,
         value_loss=value_loss,
         entropy=mean_entropy,
@@ -385,7 +387,8 @@ class Learner(NamedTuple):
 
 
 class UpdateInfo(NamedTuple):
-    """One updates.csv row (minus update, timestep, fps), as PPO.train logs it."""
+    """What PPO.train logs for one update: the updates.csv row (minus update, timestep, fps), and
+    ``loss`` and ``std``, which only its TensorBoard scalars carry."""
 
     progress_remaining: jax.Array
     clip_range: jax.Array
@@ -396,6 +399,8 @@ class UpdateInfo(NamedTuple):
     policy_loss: jax.Array
     value_loss: jax.Array
     explained_variance: jax.Array
+    loss: jax.Array  # the last minibatch's loss (train/loss is loss.item() after the loops)
+    std: jax.Array | None  # mean exp(log_std) after the update (train/std); None for a Categorical policy
 
 
 class Rollout(NamedTuple):
@@ -474,6 +479,8 @@ def make_learn(
             policy_loss=infos.policy_loss.mean(),
             value_loss=infos.value_loss.mean(),
             explained_variance=explained_variance(buffer.old_values, buffer.returns),
+            loss=infos.loss[-1, -1],
+            std=None if config.discrete else jnp.exp(learner.params["params"]["log_std"]).mean(),
         )
         return learner, info
 

@@ -1,0 +1,56 @@
+"""What the engines share: SB3's TensorBoard scalars side by side."""
+
+import pytest
+
+from clipdecay import rundir
+from clipdecay.cli import main
+
+# What SB3's PPO writes to TensorBoard (OnPolicyAlgorithm.dump_logs, PPO.train); train/std too, for
+# a Gaussian policy
+SB3_SCALARS = {
+    "rollout/ep_rew_mean",
+    "rollout/ep_len_mean",
+    "time/fps",
+    "train/clip_range",
+    "train/clip_fraction",
+    "train/approx_kl",
+    "train/entropy_loss",
+    "train/policy_gradient_loss",
+    "train/value_loss",
+    "train/explained_variance",
+    "train/learning_rate",
+    "train/loss",
+}
+
+
+def test_tensorboard_shows_both_engines_side_by_side(tmp_path) -> None:
+    pytest.importorskip("tensorboard", reason="tensorboard is installed by `make` (the tensorboard extra)")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tensorboard = tmp_path / "tb"
+    args = ["train", "--env", "CartPole-v1", "--schedule", "linear", "--seed", "0", "--timesteps", "1024"]
+    scalars = {}
+    for engine in ("sb3", "jax"):
+        out = tmp_path / "runs"
+        assert main([*args, "--engine", engine, "--set", "eval_freq=0", "--out", str(out), "--quiet",
+                     "--tensorboard", str(tensorboard)]) == 0  # fmt: skip
+        folder = tensorboard / f"paper_{engine}_CartPole-v1_linear_seed0_1"  # SB3's <tb_log_name>_<n>
+        events = EventAccumulator(str(folder)).Reload()
+        scalars[engine] = {tag: [(e.step, e.value) for e in events.Scalars(tag)] for tag in events.Tags()["scalars"]}
+    sb3, jax = scalars["sb3"], scalars["jax"]
+    assert SB3_SCALARS <= set(jax) and set(jax) == set(sb3)
+
+    rollout = 8 * 32  # the paper's CartPole: 8 envs x 32 steps, 4 updates
+    for tag in sb3:  # the x axis is env steps (num_timesteps), the same for both engines
+        assert [step for step, _ in jax[tag]] == [step for step, _ in sb3[tag]], tag
+    assert [step for step, _ in jax["rollout/ep_rew_mean"]] == [rollout * k for k in (1, 2, 3, 4)]
+    # SB3 dumps update k's train/* with rollout k + 1, and never the last update's
+    assert [step for step, _ in jax["train/clip_range"]] == [rollout * k for k in (2, 3, 4)]
+    for tag in ("train/clip_range", "train/learning_rate"):  # the schedules, at the same progress
+        assert [value for _, value in jax[tag]] == pytest.approx([value for _, value in sb3[tag]], rel=1e-5)
+    jax_run = tmp_path / "runs/paper/jax/CartPole-v1/linear/seed_0"
+    entropies = rundir.read_updates(jax_run)["entropy"][:3]  # updates 1 to 3
+    assert [value for _, value in jax["train/entropy_loss"]] == pytest.approx([-entropy for entropy in entropies])
+    assert jax["rollout/ep_len_mean"] == jax["rollout/ep_rew_mean"]  # CartPole: +1 per step
+    result = rundir.read_result(jax_run)
+    assert jax["rollout/ep_rew_mean"][-1][1] == pytest.approx(result["last100"])
