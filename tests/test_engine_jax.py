@@ -316,7 +316,12 @@ def test_group_rejects_members_that_differ_in_more_than_seed_and_schedule(tmp_pa
 
 @pytest.mark.parametrize(
     ("overrides", "field"),
-    [({"batch_size": 100}, "batch_size"), ({"use_sde": True}, "use_sde"), ({"clip_range.initial": 1e39}, "clip_range")],
+    [
+        ({"batch_size": 100}, "batch_size"),
+        ({"use_sde": True}, "use_sde"),
+        ({"clip_range.initial": 1e39}, "clip_range"),
+        ({"time_feature": True}, "time_feature"),  # a JAX env has no TimeFeatureWrapper
+    ],
 )
 def test_fields_the_engine_cannot_honour_are_named(overrides, field) -> None:
     with pytest.raises(ValueError, match=field):

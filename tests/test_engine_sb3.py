@@ -156,10 +156,19 @@ def test_smoke_every_paper_task(tmp_path, env_id) -> None:
 
 
 def test_a_failing_run_records_its_error(tmp_path) -> None:
-    # gSDE needs continuous actions: SB3 refuses it on CartPole once training starts
-    assert cli_train(tmp_path, "--timesteps", "512", "--set", "use_sde=true") == 1
-    result = rundir.read_result(run_dir(tmp_path))
-    assert result["status"] == "failed" and "gSDE" in result["error"] and "Traceback" in result["error"]
+    import grid_envs  # registers a CartPole whose simulator raises after 300 steps
+
+    args = ["train", "--env", grid_envs.EXPLODING, "--schedule", "linear", "--seed", "0", "--suite", "quick"]
+    assert main([*args, "--timesteps", "2048", "--out", str(tmp_path), "--quiet"]) == 1
+    result = rundir.read_result(tmp_path / "quick" / "sb3" / grid_envs.EXPLODING / "linear" / "seed_0")
+    assert result["status"] == "failed" and "blew up" in result["error"] and "Traceback" in result["error"]
+
+
+def test_a_spec_sb3_cannot_run_is_refused_before_the_run_directory_is_made(tmp_path) -> None:
+    spec = load_suite("quick").spec("CartPole-v1", "linear", 0, {"use_sde": True})
+    with pytest.raises(ValueError, match="use_sde: gSDE needs a continuous"):
+        train(spec, tmp_path / "run")
+    assert not (tmp_path / "run").exists()
 
 
 def test_rerun_skips_done_and_refuses_another_spec(tmp_path, capsys) -> None:

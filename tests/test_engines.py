@@ -1,4 +1,4 @@
-"""What the engines share: SB3's TensorBoard scalars side by side."""
+"""What the engines share: SB3's TensorBoard scalars side by side, and spec errors before anything is made."""
 
 import pytest
 
@@ -54,3 +54,24 @@ def test_tensorboard_shows_both_engines_side_by_side(tmp_path) -> None:
     assert jax["rollout/ep_len_mean"] == jax["rollout/ep_rew_mean"]  # CartPole: +1 per step
     result = rundir.read_result(jax_run)
     assert jax["rollout/ep_rew_mean"][-1][1] == pytest.approx(result["last100"])
+
+
+@pytest.mark.parametrize("command", ["train", "run"])
+@pytest.mark.parametrize(
+    ("engine", "setting", "field"),
+    [
+        ("sb3", "use_sde=true", "use_sde"),  # gSDE on CartPole's discrete actions
+        ("jax", "use_sde=true", "use_sde"),
+        ("jax", "batch_size=100", "batch_size"),  # does not divide the rollout of 256
+    ],
+)
+def test_a_spec_the_engine_cannot_run_is_an_error_before_anything_is_made(
+    tmp_path, capsys, command, engine, setting, field
+) -> None:
+    where = ["train", "--env", "CartPole-v1", "--schedule", "linear", "--seed", "0"] if command == "train" else [
+        "run", "quick", "--seed-list", "0"
+    ]  # fmt: skip
+    assert main([*where, "--engine", engine, "--set", setting, "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("clipdecay: error:") and err.count("\n") == 1 and f"{field}:" in err
+    assert not any(tmp_path.iterdir())  # no run directory, no spec.json, no result.json

@@ -100,9 +100,10 @@ def _train(args: argparse.Namespace) -> int:
                 "--tensorboard needs the tensorboard package: pip install 'clipdecay[tensorboard]'"
             ) from None
 
-    from clipdecay.engines import get_train
+    from clipdecay.engines import get_check_spec, get_train
 
     engine_train = get_train(spec.engine)
+    get_check_spec(spec.engine)(spec)  # what the engine cannot run is an error before anything is created
     run_dir = spec.run_dir(args.out)
     if rundir.prepare(run_dir, spec.to_json()):
         print(f"already done: {run_dir} (delete it to train again)")

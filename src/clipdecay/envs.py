@@ -86,13 +86,35 @@ def check_env_id(env_id: str) -> None:
     raise ValueError(f"unknown Gymnasium environment {env_id!r}{hint}")
 
 
-def make_single_env(spec: RunSpec) -> gym.Env:
-    """One environment with the spec's per-env wrappers (TimeFeatureWrapper)."""
-    check_env_id(spec.env_id)
+def _make(env_id: str) -> gym.Env:
+    check_env_id(env_id)
     with warnings.catch_warnings():
         # gymnasium calls Pendulum-v0 "out of date" because v1 exists; here v0 is the point
         warnings.filterwarnings("ignore", message=".*Pendulum-v0 is out of date", category=DeprecationWarning)
-        env = gym.make(spec.env_id)
+        return gym.make(env_id)
+
+
+@functools.cache
+def env_spaces(env_id: str) -> tuple[gym.Space, gym.Space]:
+    """The observation and action spaces of ``env_id`` (one env made and closed, once per process)."""
+    env = _make(env_id)
+    try:
+        return env.observation_space, env.action_space
+    finally:
+        env.close()
+
+
+def check_spaces(spec: RunSpec) -> None:
+    """Raise ``ValueError`` naming the field when ``spec`` asks for what its env's spaces rule out:
+    gSDE (``use_sde``) needs a Box action space (SB3's PPO refuses it otherwise, once it is built)."""
+    action_space = env_spaces(spec.env_id)[1]
+    if spec.use_sde and not isinstance(action_space, gym.spaces.Box):
+        raise ValueError(f"use_sde: gSDE needs a continuous (Box) action space; {spec.env_id} has {action_space}")
+
+
+def make_single_env(spec: RunSpec) -> gym.Env:
+    """One environment with the spec's per-env wrappers (TimeFeatureWrapper)."""
+    env = _make(spec.env_id)
     if spec.time_feature:
         from sb3_contrib.common.wrappers import TimeFeatureWrapper
 

@@ -2,7 +2,8 @@
 
 ``run_grid(specs, out)`` is what ``clipdecay run`` calls:
 
-1. **Plan.** Every run directory is checked before any work starts (``rundir.status``): a directory
+1. **Plan.** Every spec and run directory is checked before any work starts: a spec its engine
+   cannot run is an error naming the field (the engine's ``check_spec``); a directory (``rundir.status``)
    that holds another spec is an error naming the fields; done runs are skipped; failed and
    incomplete ones are redone from scratch. Runs become *jobs*: one spec each, or, for an engine
    with ``train_group`` (the JAX engine), one job per group of specs that differ only in seed and
@@ -40,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from clipdecay import rundir
-from clipdecay.engines import GROUP_VARYING_FIELDS, get_train, get_train_group
+from clipdecay.engines import GROUP_VARYING_FIELDS, get_check_spec, get_train, get_train_group
 from clipdecay.spec import RunSpec
 
 EXECUTORS = ("local", "ray")
@@ -106,8 +107,14 @@ class GridSummary:
 def plan(specs: Sequence[RunSpec], out: Path) -> tuple[list[Job], list[Path]]:
     """The jobs still to run and the run directories already done, checked before any work.
 
-    Raises ``rundir.RunDirMismatch`` listing every directory that holds another spec.
+    Raises ``ValueError`` naming the run and the field when a spec's engine cannot run it, and
+    ``rundir.RunDirMismatch`` listing every directory that holds another spec; nothing is created.
     """
+    for spec in specs:
+        try:
+            get_check_spec(spec.engine)(spec)
+        except ValueError as err:
+            raise ValueError(f"{spec.env_id} {spec.schedule} seed {spec.seed}: {err}") from None
     out = Path(out)
     pending: list[RunSpec] = []
     skipped: list[Path] = []

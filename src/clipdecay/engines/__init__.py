@@ -1,5 +1,8 @@
 """Engines: ``train(spec, run_dir, progress=None)`` writes the run directory (docs/design.md).
 
+Every engine has ``check_spec(spec)``: a ``ValueError`` naming the field when it cannot run ``spec``
+as it says, raised before anything is created (the CLI and the runner call it first).
+
 An engine may also offer ``train_group(specs, run_dirs, progress=None)``: a group of specs that differ
 only in seed and schedule, trained as one program, one run directory per member. The runner uses it
 when it exists (``get_train_group``) and otherwise calls ``train`` once per spec.
@@ -29,6 +32,11 @@ def _engine_module(engine: str) -> Any:
 def get_train(engine: str) -> Callable[..., Any]:
     """The ``train`` function of ``engine`` (imported on demand: an engine's libraries are heavy)."""
     return _engine_module(engine).train
+
+
+def get_check_spec(engine: str) -> Callable[[RunSpec], None]:
+    """The ``check_spec`` function of ``engine``: raises ``ValueError`` naming the field it cannot run."""
+    return _engine_module(engine).check_spec
 
 
 def tensorboard_name(spec: RunSpec) -> str:

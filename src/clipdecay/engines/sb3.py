@@ -29,7 +29,7 @@ from stable_baselines3.common.utils import safe_mean
 
 from clipdecay import rundir
 from clipdecay.engines import tensorboard_name
-from clipdecay.envs import make_vec_env
+from clipdecay.envs import check_spaces, make_vec_env
 from clipdecay.spec import RunSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
@@ -42,6 +42,13 @@ _VERSIONED = ("clipdecay", "stable-baselines3", "sb3-contrib", "torch", "gymnasi
 def library_versions() -> dict[str, str]:
     """Versions of python and of the libraries that shape a run, for ``spec.json``."""
     return rundir.library_versions(_VERSIONED)
+
+
+def check_spec(spec: RunSpec) -> None:
+    """Raise ``ValueError`` naming the field when SB3's PPO cannot run ``spec`` (gSDE on discrete actions)."""
+    if spec.engine != "sb3":
+        raise ValueError(f"engine: the sb3 engine trains specs with engine 'sb3', got {spec.engine!r}")
+    check_spaces(spec)
 
 
 def build_model(spec: RunSpec, env: Any, tensorboard_log: str | None = None) -> PPO:
@@ -196,6 +203,7 @@ def train(
     :param tensorboard_log: also write SB3's usual TensorBoard logs under this directory, in
         ``<tensorboard_log>/<engines.tensorboard_name(spec)>_<n>/``.
     """
+    check_spec(spec)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / rundir.RESULT_FILE).unlink(missing_ok=True)  # a stale result must not mark this run complete

@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -28,7 +29,7 @@ from clipdecay.engines import GROUP_VARYING_FIELDS
 from clipdecay.engines.jax import ppo
 from clipdecay.engines.jax.envs import is_jax_env, make_jax_env
 from clipdecay.engines.jax.files import RunFiles
-from clipdecay.envs import check_env_id
+from clipdecay.envs import check_env_id, check_spaces, env_spaces
 from clipdecay.spec import RunSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
@@ -68,8 +69,23 @@ def check_spec(spec: RunSpec) -> None:
             as_float32 = np.float32(initial)
         if not np.isfinite(as_float32) or as_float32 == 0:
             raise ValueError(f"{field}: {initial!r} is outside float32's range, which the jax engine computes in")
-    if spec.use_sde and is_jax_env(spec.env_id) and make_jax_env(spec.env_id).discrete:
-        raise ValueError(f"use_sde: gSDE needs a continuous action space; {spec.env_id} is discrete")
+    if spec.time_feature and is_jax_env(spec.env_id):
+        raise ValueError(
+            f"time_feature: {spec.env_id} runs as a JAX environment, which has no TimeFeatureWrapper; "
+            "use the sb3 engine for it"
+        )
+    check_spaces(spec)
+    if not is_jax_env(spec.env_id):  # host-stepped: the networks take a flat vector and give these actions
+        observation_space, action_space = env_spaces(spec.env_id)
+        if not (isinstance(observation_space, gym.spaces.Box) and len(observation_space.shape) == 1):
+            raise ValueError(
+                f"env_id: the jax engine needs a flat Box observation space, {spec.env_id} has {observation_space}"
+            )
+        flat_box = isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1
+        if not (flat_box or isinstance(action_space, gym.spaces.Discrete)):
+            raise ValueError(
+                f"env_id: the jax engine needs a Discrete or flat Box action space, {spec.env_id} has {action_space}"
+            )
 
 
 def check_group(specs: Sequence[RunSpec]) -> None:

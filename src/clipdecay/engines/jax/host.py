@@ -31,23 +31,15 @@ from clipdecay.engines.jax.files import RunFiles
 from clipdecay.envs import make_vec_env
 
 
-def _spaces_config(spec: Any, env: VecEnv) -> ppo.Config:
+def spaces_config(spec: Any, env: VecEnv) -> ppo.Config:
+    """The ``ppo.Config`` of ``spec`` on ``env``'s spaces (a flat Box observation; Discrete or flat Box
+    actions, which ``check_spec`` has made sure of)."""
     from clipdecay.engines.jax import config_from_spec
 
     obs_space, action_space = env.observation_space, env.action_space
-    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
-        raise ValueError(f"env_id: the jax engine needs a flat Box observation space, {spec.env_id} has {obs_space}")
     if isinstance(action_space, gym.spaces.Discrete):
-        if spec.use_sde:
-            raise ValueError(f"use_sde: gSDE needs a continuous action space; {spec.env_id} is discrete")
         return config_from_spec(spec, obs_space.shape[0], True, int(action_space.n), (), ())
-    if isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
-        return config_from_spec(
-            spec, obs_space.shape[0], False, action_space.shape[0], action_space.low, action_space.high
-        )
-    raise ValueError(
-        f"env_id: the jax engine needs a Discrete or flat Box action space, {spec.env_id} has {action_space}"
-    )
+    return config_from_spec(spec, obs_space.shape[0], False, action_space.shape[0], action_space.low, action_space.high)
 
 
 def evaluate(
@@ -112,7 +104,7 @@ def train_host(files: RunFiles, on_update: Callable[..., None] | None) -> None:
 
     spec = files.spec
     env = make_vec_env(spec, monitor_path=files.run_dir / rundir.MONITOR_FILE)
-    config = _spaces_config(spec, env)
+    config = spaces_config(spec, env)
     eval_env = make_vec_env(spec, for_evaluation=True) if spec.eval_freq > 0 else None
     # EvalCallback counts env.step calls (vector steps): it evaluates every eval_freq // n_envs of them
     eval_every = max(spec.eval_freq // spec.n_envs, 1) if spec.eval_freq > 0 else 0
