@@ -32,6 +32,8 @@ MONITOR_FILE = "monitor.csv"
 UPDATES_FILE = "updates.csv"
 EVALUATIONS_FILE = "evaluations.csv"
 RESULT_FILE = "result.json"
+MODEL_FILE = "model.zip"  # the trained policy as SB3's PPO (PPO.load), written before result.json
+VECNORMALIZE_FILE = "vecnormalize.pkl"  # its VecNormalize statistics, when the run normalizes
 
 UPDATE_COLUMNS: tuple[str, ...] = (
     "update",

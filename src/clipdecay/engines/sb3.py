@@ -84,6 +84,15 @@ def build_model(spec: RunSpec, env: Any, tensorboard_log: str | None = None) -> 
     )
 
 
+def save_model(model: PPO, run_dir: Path) -> None:
+    """``model.zip`` and, when the model's env normalizes, ``vecnormalize.pkl``: what ``PPO.load`` and
+    ``VecNormalize.load`` (rl-zoo3's ``enjoy``) read."""
+    model.save(Path(run_dir) / rundir.MODEL_FILE)
+    vec_normalize = model.get_vec_normalize_env()
+    if vec_normalize is not None:
+        vec_normalize.save(str(Path(run_dir) / rundir.VECNORMALIZE_FILE))
+
+
 class UpdateLog(BaseCallback):
     """Writes one ``updates.csv`` row per PPO update, the last one included.
 
@@ -227,9 +236,7 @@ def train(
         returns = rundir.read_monitor(run_dir)["r"].to_numpy()
         if not np.all(np.isfinite(returns)):
             raise FloatingPointError(f"{int(np.sum(~np.isfinite(returns)))} episode return(s) are not finite")
-        model.save(run_dir / "model.zip")
-        if model.get_vec_normalize_env() is not None:
-            model.get_vec_normalize_env().save(str(run_dir / "vecnormalize.pkl"))
+        save_model(model, run_dir)
         rundir.write_result(
             run_dir,
             {

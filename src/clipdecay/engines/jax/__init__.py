@@ -7,7 +7,8 @@
   jitted policy step and the same jitted update; a group runs its members one after another.
 
 A thin Python loop calls the jitted update and writes each update's rows and episodes as they come
-(docs/jax_engine.md: why not io_callback). ``train`` is ``train_group`` of one spec.
+(docs/jax_engine.md: why not io_callback). ``train`` is ``train_group`` of one spec. At the end each run's
+policy is written as SB3's ``model.zip`` (``sb3_model.py``).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from clipdecay.engines import GROUP_VARYING_FIELDS
 from clipdecay.engines.jax import ppo
 from clipdecay.engines.jax.envs import is_jax_env, make_jax_env
 from clipdecay.engines.jax.files import RunFiles
+from clipdecay.engines.jax.sb3_model import save_compiled_policy
 from clipdecay.envs import check_env_id, check_spaces, env_spaces
 from clipdecay.spec import RunSpec
 
@@ -333,4 +335,15 @@ def _train_compiled(specs: list[RunSpec], files: list[RunFiles], on_update: Call
             break
     for m, member_files in enumerate(files):
         if alive[m]:
-            member_files.done()
+            final = jax.tree.map(operator.itemgetter(m), (runner.learner.params, runner.norm))
+            params, normalizer = jax.device_get(final)
+            member_files.done(
+                functools.partial(
+                    save_compiled_policy,
+                    spec=specs[m],
+                    config=config,
+                    params=params,
+                    normalizer=normalizer,
+                    num_timesteps=member_files.total_timesteps,
+                )
+            )

@@ -19,7 +19,7 @@ from __future__ import annotations
 import collections
 import time
 import traceback
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -158,13 +158,15 @@ class RunFiles:
         if self._tensorboard is not None:
             self._tensorboard.close()  # the last update's train/* values go unwritten, as in SB3
 
-    def done(self) -> None:
-        """``result.json`` done with the headline metrics, or failed if a return is not finite."""
+    def done(self, save_policy: Callable[[Path], None]) -> None:
+        """``result.json`` done with the headline metrics, once ``save_policy(run_dir)`` has written
+        ``model.zip``; failed instead (and no model) if a return is not finite."""
         self.close()
         returns = rundir.read_monitor(self.run_dir)["r"].to_numpy()
         if not np.all(np.isfinite(returns)):
             self.failed(FloatingPointError(f"{int(np.sum(~np.isfinite(returns)))} episode return(s) are not finite"))
             return
+        save_policy(self.run_dir)
         rundir.write_result(
             self.run_dir,
             {

@@ -15,6 +15,7 @@ statistics before each evaluation (``sync_envs_normalization``), deterministic a
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from typing import Any
@@ -28,6 +29,7 @@ from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 from clipdecay import rundir
 from clipdecay.engines.jax import ppo
 from clipdecay.engines.jax.files import RunFiles
+from clipdecay.engines.jax.sb3_model import save_policy
 from clipdecay.envs import make_vec_env
 
 
@@ -176,7 +178,11 @@ def train_host(files: RunFiles, on_update: Callable[..., None] | None) -> None:
             return
         if on_update is not None:
             on_update([row], [files], 1)
+    files.done(
+        functools.partial(
+            save_policy, spec=spec, env=env, config=config, params=learner.params, num_timesteps=num_timesteps
+        )
+    )
     env.close()
     if eval_env is not None:
         eval_env.close()
-    files.done()
