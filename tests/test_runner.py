@@ -254,6 +254,20 @@ def test_ray_executor_on_a_local_ray_instance_matches_the_local_executor(tmp_pat
         assert returns(directory) == returns(spec.run_dir(reference_out))
 
 
+@pytest.mark.slow
+def test_a_ray_grid_shows_the_steps_of_runs_while_they_train(tmp_path) -> None:
+    """A Ray task reports its env steps to the driver's StepBoard as it trains, so the grid's progress
+    moves before the run returns: a count between 0 and the budget can only have come from there."""
+    spec = load_suite("quick").spec("CartPole-v1", "constant", 0, {"total_timesteps": 20480, "eval_freq": 0})
+    seen: list[int] = []
+    summary = runner.run_grid([spec], tmp_path, executor="ray", workers=1, quiet=True, on_progress=seen.append)
+    assert summary.exit_code == 0 and seen[-1] == spec.total_timesteps
+    during = seen[:-1]
+    assert during, "no step count reached the driver before the run returned"
+    assert all(0 < steps < spec.total_timesteps and steps % 256 == 0 for steps in during)  # whole updates
+    assert during == sorted(during)
+
+
 def test_ray_two_node_cluster_survives_losing_a_worker_node(tmp_path, local_grid) -> None:
     from ray.cluster_utils import Cluster
     from ray.util.state import list_tasks

@@ -17,7 +17,9 @@
    ``out``, ``result.json`` last, so ``out`` need not be shared storage. Ray retries a task whose
    worker or node dies (``max_retries``); a run that raises is not retried (it would fail again).
 3. **Report.** A progress bar over the grid's env steps (runs done of total, failures, steps/s and
-   ETA from tqdm), one line per finished run with its headline metric, and a ``GridSummary``.
+   ETA from tqdm), one line per finished run with its headline metric, and a ``GridSummary``. Local
+   jobs are followed through their ``updates.csv``; Ray tasks report their steps to a ``StepBoard``
+   actor, which the driver reads while it waits.
 
 Ctrl-C (or SIGTERM) stops the grid: finished runs stay, interrupted ones are left without
 ``result.json`` and are redone by the next ``run``. Nothing is ever written into a finished run.
@@ -47,6 +49,8 @@ from clipdecay.spec import RunSpec
 EXECUTORS = ("local", "ray")
 RAY_MAX_RETRIES = 3
 """Ray re-runs a task whose worker process or node died this many times before it counts as failed."""
+RAY_REPORT_SECONDS = 0.5
+"""A Ray task tells the driver its env steps at most this often (``StepReporter``)."""
 
 
 @dataclass(frozen=True)
@@ -155,22 +159,28 @@ def _group_key(spec: RunSpec) -> str:
 # --- one job, in whichever process runs it ----------------------------------------------------------
 
 
-def train_job(job: Job, gym_packages: Sequence[str] = ()) -> None:
+def train_job(
+    job: Job, gym_packages: Sequence[str] = (), report_steps: Callable[[int], None] | None = None
+) -> None:
     """Train ``job`` into its (prepared) run directories; never raises for a failing run.
 
     The engine writes ``status: failed`` for a run that raises; anything that goes wrong before the
     engine gets that far (an import, a custom env package) is written here, so every run of the job
     ends with a ``result.json`` unless the process itself dies or is interrupted.
+
+    :param report_steps: called after every update with the env steps the job's runs have taken.
     """
     started = time.time()
+    members = len(job.specs)
+    progress = None if report_steps is None else lambda row: report_steps(row["timestep"] * members)
     try:
         import_gym_packages(gym_packages)
         engine = job.specs[0].engine
         train_group = get_train_group(engine)
         if train_group is not None:
-            train_group(list(job.specs), list(job.run_dirs))
+            train_group(list(job.specs), list(job.run_dirs), progress=progress)
         else:
-            get_train(engine)(job.specs[0], job.run_dirs[0])
+            get_train(engine)(job.specs[0], job.run_dirs[0], progress=progress)
     except Exception as err:
         for run_dir in job.run_dirs:
             if rundir.read_result(run_dir) is None:
@@ -208,20 +218,28 @@ def _raise_keyboard_interrupt(signum: int, frame: Any) -> None:
 class GridProgress:
     """Progress of a grid: a tqdm bar over env steps (ETA and steps/s from tqdm), one line per run.
 
-    Running local jobs are followed by reading the last row of their ``updates.csv`` (no channel
-    from the workers is needed, so a killed worker cannot break it); Ray jobs count when they end.
+    The executors say how far their running jobs are (``running``): local jobs by the last row of
+    their ``updates.csv`` (no channel from the workers is needed, so a killed worker cannot break it),
+    Ray jobs through the ``StepBoard`` their tasks report to. ``steps`` never goes back (a retried Ray
+    task starts again from 0).
+
+    :param on_steps: called with ``steps`` whenever it advances.
     """
 
-    def __init__(self, jobs: Sequence[Job], skipped: int, quiet: bool):
+    def __init__(
+        self, jobs: Sequence[Job], skipped: int, quiet: bool, on_steps: Callable[[int], None] | None = None
+    ):
         from tqdm import tqdm
 
         self.runs_total = sum(len(job.specs) for job in jobs) + skipped
         self.runs_finished = skipped
         self.failures = 0
+        self.steps = 0  # env steps of the grid so far: finished runs and what the running ones have taken
+        self._total_steps = sum(job.timesteps for job in jobs)
         self._finished_steps = 0
-        self._quiet = quiet
+        self._on_steps = on_steps
         self._bar = tqdm(
-            total=sum(job.timesteps for job in jobs),
+            total=self._total_steps,
             unit="step",
             unit_scale=True,
             dynamic_ncols=True,
@@ -230,10 +248,14 @@ class GridProgress:
         )
         self._show_counts()
 
-    def running(self, jobs: Sequence[Job]) -> None:
-        """Move the bar to the steps of finished runs plus those the running ``jobs`` logged so far."""
-        steps = self._finished_steps + sum(_logged_steps(job) for job in jobs)
-        self._bar.update(max(min(steps, self._bar.total) - self._bar.n, 0))
+    def running(self, steps: int) -> None:
+        """Move the bar to the steps of finished runs plus ``steps``, those the running jobs have taken."""
+        reached = min(self._finished_steps + steps, self._total_steps)
+        if reached > self.steps:
+            self._bar.update(reached - self.steps)
+            self.steps = reached
+            if self._on_steps is not None:
+                self._on_steps(reached)
 
     def finished(self, job: Job, summary: GridSummary) -> None:
         """Count the runs of a finished ``job`` and print one line per run (results from disk)."""
@@ -254,7 +276,7 @@ class GridProgress:
                 line = f"FAILED  {label}: {error}"
             self._bar.write(f"[{self.runs_finished}/{self.runs_total}] {line}")
         self._finished_steps += job.timesteps
-        self.running(())
+        self.running(0)
         self._show_counts()
 
     def _show_counts(self) -> None:
@@ -297,6 +319,7 @@ def run_grid(
     gym_packages: Sequence[str] = (),
     quiet: bool = False,
     on_start: Callable[[Sequence[Job]], None] | None = None,
+    on_progress: Callable[[int], None] | None = None,
 ) -> GridSummary:
     """Run every spec not yet done under ``out``; return what happened.
 
@@ -310,6 +333,7 @@ def run_grid(
     :param gym_packages: modules to import in every worker before training (custom Gymnasium ids).
     :param quiet: no progress bar (the per-run lines are still printed).
     :param on_start: called with the jobs once planning is done (tests use it to watch the grid).
+    :param on_progress: called with the grid's env steps so far whenever the progress bar advances.
     """
     if executor not in EXECUTORS:
         raise ValueError(f"executor: expected one of {list(EXECUTORS)}, got {executor!r}")
@@ -319,7 +343,7 @@ def run_grid(
     summary = GridSummary(skipped=list(skipped))
     if on_start is not None:
         on_start(jobs)
-    progress = GridProgress(jobs, len(skipped), quiet)
+    progress = GridProgress(jobs, len(skipped), quiet, on_progress)
     try:
         if executor == "local":
             _run_local(jobs, workers or multiprocessing.cpu_count(), list(gym_packages), progress, summary)
@@ -356,7 +380,7 @@ def _run_local(
                     process.join()
                     _record_dead_worker(job, process.exitcode)
                     progress.finished(job, summary)
-                progress.running([job for _, job in running.values()])
+                progress.running(sum(_logged_steps(job) for _, job in running.values()))
     except KeyboardInterrupt:
         _stop_workers([process for process, _ in running.values()])
         for _, job in running.values():
@@ -414,13 +438,48 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 # --- Ray --------------------------------------------------------------------------------------------
 
 
-def ray_job(job: Job, gym_packages: Sequence[str]) -> list[dict[str, bytes]]:
+class StepBoard:
+    """A Ray actor (on the driver's node) that the tasks tell their env steps and the driver reads."""
+
+    def __init__(self) -> None:
+        self._steps: dict[int, int] = {}
+
+    def report(self, job: int, steps: int) -> None:
+        """Job number ``job`` (its index in the grid) has taken ``steps`` env steps."""
+        self._steps[job] = steps
+
+    def steps(self) -> dict[int, int]:
+        """The last report of every job that has reported."""
+        return dict(self._steps)
+
+
+class StepReporter:
+    """A Ray task's progress callback: tells the ``StepBoard`` its job's env steps, at most every
+    ``RAY_REPORT_SECONDS`` (the call does not wait for the actor).
+
+    :param board: the ``StepBoard`` actor's handle.
+    :param job: the job's index in the grid.
+    """
+
+    def __init__(self, board: Any, job: int):
+        self.board = board
+        self.job = job
+        self._last_report = -float("inf")
+
+    def __call__(self, steps: int) -> None:
+        now = time.monotonic()
+        if now - self._last_report >= RAY_REPORT_SECONDS:
+            self._last_report = now
+            self.board.report.remote(self.job, steps)
+
+
+def ray_job(job: Job, gym_packages: Sequence[str], report_steps: StepReporter | None = None) -> list[dict[str, bytes]]:
     """A Ray task: train ``job`` in a temporary directory on this node, return each run's files."""
     with tempfile.TemporaryDirectory(prefix="clipdecay-") as scratch:
         local = Job(job.specs, tuple(Path(scratch) / f"run_{k}" for k in range(len(job.specs))))
         for spec, run_dir in zip(local.specs, local.run_dirs, strict=True):
             rundir.prepare(run_dir, spec.to_json())
-        train_job(local, gym_packages)
+        train_job(local, gym_packages, report_steps)
         return [
             {path.name: path.read_bytes() for path in sorted(run_dir.iterdir()) if path.is_file()}
             for run_dir in local.run_dirs
@@ -455,22 +514,27 @@ def _run_ray(
             log_to_driver=False,
             configure_logging=False,
         )
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
     task = ray.remote(ray_job)
-    pending: dict[Any, Job] = {}
+    # on the driver's node, which the grid cannot outlive anyway; it takes no CPU from the runs
+    here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=False)
+    board = ray.remote(StepBoard).options(num_cpus=0, scheduling_strategy=here).remote()
+    pending: dict[Any, tuple[int, Job]] = {}
     try:
-        for job in jobs:
+        for index, job in enumerate(jobs):
             for spec, run_dir in zip(job.specs, job.run_dirs, strict=True):
                 rundir.prepare(run_dir, spec.to_json())
             cpus = max(spec.torch_threads for spec in job.specs)
             ref = task.options(num_cpus=cpus, max_retries=RAY_MAX_RETRIES, retry_exceptions=False).remote(
-                job, gym_packages
+                job, gym_packages, StepReporter(board, index)
             )
-            pending[ref] = job
+            pending[ref] = (index, job)
         with _sigterm_as_interrupt():
             while pending:
                 ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
                 for ref in ready:
-                    job = pending.pop(ref)
+                    _, job = pending.pop(ref)
                     try:
                         for run_dir, files in zip(job.run_dirs, ray.get(ref), strict=True):
                             write_returned_files(run_dir, files)
@@ -486,10 +550,12 @@ def _run_ray(
                                 },
                             )
                     progress.finished(job, summary)
+                reported = ray.get(board.steps.remote())
+                progress.running(sum(reported.get(index, 0) for index, _ in pending.values()))
     except KeyboardInterrupt:
         for ref in pending:
             ray.cancel(ref, force=True)
-        summary.interrupted.extend(run_dir for job in pending.values() for run_dir in job.run_dirs)
+        summary.interrupted.extend(run_dir for _, job in pending.values() for run_dir in job.run_dirs)
     finally:
         if started_here:
             ray.shutdown()
