@@ -503,6 +503,7 @@ FINAL_EVALUATION = {
 
 
 @pytest.mark.parametrize("env_id", list(FINAL_EVALUATION))
+@pytest.mark.filterwarnings("ignore:.*CartPole-v0 is out of date")  # v0: a discrete env that is not JAX
 def test_sb3_evaluates_the_saved_model_as_the_engine_did(tmp_path, env_id) -> None:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import VecNormalize, unwrap_vec_normalize
