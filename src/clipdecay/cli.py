@@ -106,8 +106,6 @@ def _train(args: argparse.Namespace) -> int:
     if args.env not in suite.tasks:
         print(f"note: {args.env} is not a task of suite {suite.name!r}; using the suite's defaults", file=sys.stderr)
     if args.tensorboard is not None:
-        if spec.engine != "sb3":
-            raise UsageError(f"--tensorboard: only the sb3 engine writes TensorBoard logs (engine: {spec.engine})")
         try:
             import tensorboard  # noqa: F401
         except ImportError:
@@ -115,9 +113,10 @@ def _train(args: argparse.Namespace) -> int:
                 "--tensorboard needs the tensorboard package: pip install 'clipdecay[tensorboard]'"
             ) from None
 
-    from clipdecay.engines import get_train
+    from clipdecay.engines import get_check_spec, get_train
 
     engine_train = get_train(spec.engine)
+    get_check_spec(spec.engine)(spec)  # what the engine cannot run is an error before anything is created
     run_dir = spec.run_dir(args.out)
     if rundir.prepare(run_dir, spec.to_json()):
         print(f"already done: {run_dir} (delete it to train again)")

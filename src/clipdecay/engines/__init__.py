@@ -1,5 +1,8 @@
 """Engines: ``train(spec, run_dir, progress=None)`` writes the run directory (docs/design.md).
 
+Every engine has ``check_spec(spec)``: a ``ValueError`` naming the field when it cannot run ``spec``
+as it says, raised before anything is created (the CLI and the runner call it first).
+
 An engine may also offer ``train_group(specs, run_dirs, progress=None)``: a group of specs that differ
 only in seed and schedule, trained as one program, one run directory per member. The runner uses it
 when it exists (``get_train_group``) and otherwise calls ``train`` once per spec.
@@ -9,7 +12,10 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from clipdecay.spec import RunSpec
 
 GROUP_VARYING_FIELDS = ("seed", "schedule", "clip_range")
 """The only fields in which the members of one ``train_group`` call may differ."""
@@ -26,6 +32,17 @@ def _engine_module(engine: str) -> Any:
 def get_train(engine: str) -> Callable[..., Any]:
     """The ``train`` function of ``engine`` (imported on demand: an engine's libraries are heavy)."""
     return _engine_module(engine).train
+
+
+def get_check_spec(engine: str) -> Callable[[RunSpec], None]:
+    """The ``check_spec`` function of ``engine``: raises ``ValueError`` naming the field it cannot run."""
+    return _engine_module(engine).check_spec
+
+
+def tensorboard_name(spec: RunSpec) -> str:
+    """The TensorBoard run of ``spec``: SB3 writes ``<tensorboard_log>/<this>_<n>/`` (n = 1, 2, ... per
+    rerun), the same for every engine, so one TensorBoard shows the engines' runs side by side."""
+    return f"{spec.suite}_{spec.engine}_{spec.env_id}_{spec.schedule}_seed{spec.seed}"
 
 
 def get_train_group(engine: str) -> Callable[..., Any] | None:

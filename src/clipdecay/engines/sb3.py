@@ -28,7 +28,8 @@ from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.utils import safe_mean
 
 from clipdecay import rundir
-from clipdecay.envs import make_vec_env
+from clipdecay.engines import tensorboard_name
+from clipdecay.envs import check_spaces, make_vec_env
 from clipdecay.spec import RunSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
@@ -41,6 +42,13 @@ _VERSIONED = ("clipdecay", "stable-baselines3", "sb3-contrib", "torch", "gymnasi
 def library_versions() -> dict[str, str]:
     """Versions of python and of the libraries that shape a run, for ``spec.json``."""
     return rundir.library_versions(_VERSIONED)
+
+
+def check_spec(spec: RunSpec) -> None:
+    """Raise ``ValueError`` naming the field when SB3's PPO cannot run ``spec`` (gSDE on discrete actions)."""
+    if spec.engine != "sb3":
+        raise ValueError(f"engine: the sb3 engine trains specs with engine 'sb3', got {spec.engine!r}")
+    check_spaces(spec)
 
 
 def build_model(spec: RunSpec, env: Any, tensorboard_log: str | None = None) -> PPO:
@@ -74,6 +82,15 @@ def build_model(spec: RunSpec, env: Any, tensorboard_log: str | None = None) -> 
         device="cpu",
         verbose=0,
     )
+
+
+def save_model(model: PPO, run_dir: Path) -> None:
+    """``model.zip`` and, when the model's env normalizes, ``vecnormalize.pkl``: what ``PPO.load`` and
+    ``VecNormalize.load`` (rl-zoo3's ``enjoy``) read."""
+    model.save(Path(run_dir) / rundir.MODEL_FILE)
+    vec_normalize = model.get_vec_normalize_env()
+    if vec_normalize is not None:
+        vec_normalize.save(str(Path(run_dir) / rundir.VECNORMALIZE_FILE))
 
 
 class UpdateLog(BaseCallback):
@@ -192,8 +209,10 @@ def train(
     :param spec: the run.
     :param run_dir: the run directory (normally ``spec.run_dir(out)``, prepared by ``rundir.prepare``).
     :param progress: called after every update (see ``ProgressFn``), e.g. to draw a progress bar.
-    :param tensorboard_log: also write SB3's usual TensorBoard logs under this directory.
+    :param tensorboard_log: also write SB3's usual TensorBoard logs under this directory, in
+        ``<tensorboard_log>/<engines.tensorboard_name(spec)>_<n>/``.
     """
+    check_spec(spec)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / rundir.RESULT_FILE).unlink(missing_ok=True)  # a stale result must not mark this run complete
@@ -211,15 +230,13 @@ def train(
         model.learn(
             total_timesteps=spec.total_timesteps,
             callback=callbacks,
-            tb_log_name=f"{spec.env_id}_{spec.schedule}_seed{spec.seed}",
+            tb_log_name=tensorboard_name(spec),
         )
         env.close()
         returns = rundir.read_monitor(run_dir)["r"].to_numpy()
         if not np.all(np.isfinite(returns)):
             raise FloatingPointError(f"{int(np.sum(~np.isfinite(returns)))} episode return(s) are not finite")
-        model.save(run_dir / "model.zip")
-        if model.get_vec_normalize_env() is not None:
-            model.get_vec_normalize_env().save(str(run_dir / "vecnormalize.pkl"))
+        save_model(model, run_dir)
         rundir.write_result(
             run_dir,
             {

@@ -7,7 +7,8 @@
   jitted policy step and the same jitted update; a group runs its members one after another.
 
 A thin Python loop calls the jitted update and writes each update's rows and episodes as they come
-(docs/jax_engine.md: why not io_callback). ``train`` is ``train_group`` of one spec.
+(docs/jax_engine.md: why not io_callback). ``train`` is ``train_group`` of one spec. At the end each run's
+policy is written as SB3's ``model.zip`` (``sb3_model.py``).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -28,7 +30,8 @@ from clipdecay.engines import GROUP_VARYING_FIELDS
 from clipdecay.engines.jax import ppo
 from clipdecay.engines.jax.envs import is_jax_env, make_jax_env
 from clipdecay.engines.jax.files import RunFiles
-from clipdecay.envs import check_env_id
+from clipdecay.engines.jax.sb3_model import save_compiled_policy
+from clipdecay.envs import check_env_id, check_spaces, env_spaces
 from clipdecay.spec import RunSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
@@ -68,8 +71,23 @@ def check_spec(spec: RunSpec) -> None:
             as_float32 = np.float32(initial)
         if not np.isfinite(as_float32) or as_float32 == 0:
             raise ValueError(f"{field}: {initial!r} is outside float32's range, which the jax engine computes in")
-    if spec.use_sde and is_jax_env(spec.env_id) and make_jax_env(spec.env_id).discrete:
-        raise ValueError(f"use_sde: gSDE needs a continuous action space; {spec.env_id} is discrete")
+    if spec.time_feature and is_jax_env(spec.env_id):
+        raise ValueError(
+            f"time_feature: {spec.env_id} runs as a JAX environment, which has no TimeFeatureWrapper; "
+            "use the sb3 engine for it"
+        )
+    check_spaces(spec)
+    if not is_jax_env(spec.env_id):  # host-stepped: the networks take a flat vector and give these actions
+        observation_space, action_space = env_spaces(spec.env_id)
+        if not (isinstance(observation_space, gym.spaces.Box) and len(observation_space.shape) == 1):
+            raise ValueError(
+                f"env_id: the jax engine needs a flat Box observation space, {spec.env_id} has {observation_space}"
+            )
+        flat_box = isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1
+        if not (flat_box or isinstance(action_space, gym.spaces.Discrete)):
+            raise ValueError(
+                f"env_id: the jax engine needs a Discrete or flat Box action space, {spec.env_id} has {action_space}"
+            )
 
 
 def check_group(specs: Sequence[RunSpec]) -> None:
@@ -137,24 +155,6 @@ def eval_key(spec: RunSpec) -> jax.Array:
     return jax.random.fold_in(jax.random.PRNGKey(spec.seed), EVAL_STREAM)
 
 
-def update_row(update: int, info: Any, fps: int) -> dict[str, Any]:
-    """An updates.csv row from one member's ``ppo.UpdateInfo`` (host numpy values)."""
-    return {
-        "update": update,
-        "timestep": None,  # filled by the caller
-        "progress_remaining": float(info.progress_remaining),
-        "clip_range": float(info.clip_range),
-        "clip_fraction": float(info.clip_fraction),
-        "approx_kl": float(info.approx_kl),
-        "entropy": float(info.entropy),
-        "policy_loss": float(info.policy_loss),
-        "value_loss": float(info.value_loss),
-        "learning_rate": float(info.learning_rate),
-        "explained_variance": float(info.explained_variance),
-        "fps": fps,
-    }
-
-
 # --- the public entry points --------------------------------------------------------------------
 
 
@@ -171,10 +171,9 @@ def train(
     :param run_dir: the run directory (normally ``spec.run_dir(out)``, prepared by ``rundir.prepare``).
     :param progress: called after every update with the updates.csv row plus ``total_timesteps`` and
         ``last100`` (the mean of the last 100 episodes, or None), e.g. to draw a progress bar.
-    :param tensorboard_log: not supported by this engine; must be None (the CLI passes it).
+    :param tensorboard_log: also write SB3's TensorBoard scalars (SB3's names and steps) under this
+        directory, in ``<tensorboard_log>/<engines.tensorboard_name(spec)>_<n>/`` (``files.py``).
     """
-    if tensorboard_log is not None:
-        raise ValueError("tensorboard_log: the jax engine writes no TensorBoard logs; leave it None")
     _train(
         [spec],
         [Path(run_dir)],
@@ -183,6 +182,7 @@ def train(
         else lambda rows, files, _: progress(
             {**rows[0], "total_timesteps": spec.total_timesteps, "last100": files[0].last100}
         ),
+        tensorboard_log,
     )
 
 
@@ -217,12 +217,18 @@ def train_group(specs: Sequence[RunSpec], run_dirs: Sequence[Path], progress: Pr
     _train(list(specs), [Path(d) for d in run_dirs], None if progress is None else group_progress)
 
 
-def _train(specs: list[RunSpec], run_dirs: list[Path], on_update: Callable[..., None] | None) -> None:
+def _train(
+    specs: list[RunSpec],
+    run_dirs: list[Path],
+    on_update: Callable[..., None] | None,
+    tensorboard_log: str | Path | None = None,
+) -> None:
     check_group(specs)
     versions = library_versions()
     host = not is_jax_env(specs[0].env_id)
     files = [
-        RunFiles(spec, run_dir, versions, write_monitor=not host) for spec, run_dir in zip(specs, run_dirs, strict=True)
+        RunFiles(spec, run_dir, versions, write_monitor=not host, tensorboard_log=tensorboard_log)
+        for spec, run_dir in zip(specs, run_dirs, strict=True)
     ]
     try:
         if host:
@@ -309,9 +315,7 @@ def _train_compiled(specs: list[RunSpec], files: list[RunFiles], on_update: Call
                     start_step + (int(step) + 1) * config.n_envs,
                     int(env_index),
                 )
-            row = {**update_row(index + 1, jax.tree.map(operator.itemgetter(m), out.info), fps), "timestep": timestep}
-            member_files.update(row)
-            rows.append(row)
+            rows.append(member_files.update(index + 1, timestep, jax.tree.map(operator.itemgetter(m), out.info), fps))
             if not out.finite[m]:
                 alive[m] = False
                 member_files.failed(FloatingPointError(f"parameters are not finite after update {index + 1}"))
@@ -331,4 +335,15 @@ def _train_compiled(specs: list[RunSpec], files: list[RunFiles], on_update: Call
             break
     for m, member_files in enumerate(files):
         if alive[m]:
-            member_files.done()
+            final = jax.tree.map(operator.itemgetter(m), (runner.learner.params, runner.norm))
+            params, normalizer = jax.device_get(final)
+            member_files.done(
+                functools.partial(
+                    save_compiled_policy,
+                    spec=specs[m],
+                    config=config,
+                    params=params,
+                    normalizer=normalizer,
+                    num_timesteps=member_files.total_timesteps,
+                )
+            )

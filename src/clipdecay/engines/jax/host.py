@@ -15,6 +15,7 @@ statistics before each evaluation (``sync_envs_normalization``), deterministic a
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from typing import Any
@@ -28,26 +29,19 @@ from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 from clipdecay import rundir
 from clipdecay.engines.jax import ppo
 from clipdecay.engines.jax.files import RunFiles
+from clipdecay.engines.jax.sb3_model import save_policy
 from clipdecay.envs import make_vec_env
 
 
-def _spaces_config(spec: Any, env: VecEnv) -> ppo.Config:
+def spaces_config(spec: Any, env: VecEnv) -> ppo.Config:
+    """The ``ppo.Config`` of ``spec`` on ``env``'s spaces (a flat Box observation; Discrete or flat Box
+    actions, which ``check_spec`` has made sure of)."""
     from clipdecay.engines.jax import config_from_spec
 
     obs_space, action_space = env.observation_space, env.action_space
-    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
-        raise ValueError(f"env_id: the jax engine needs a flat Box observation space, {spec.env_id} has {obs_space}")
     if isinstance(action_space, gym.spaces.Discrete):
-        if spec.use_sde:
-            raise ValueError(f"use_sde: gSDE needs a continuous action space; {spec.env_id} is discrete")
         return config_from_spec(spec, obs_space.shape[0], True, int(action_space.n), (), ())
-    if isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
-        return config_from_spec(
-            spec, obs_space.shape[0], False, action_space.shape[0], action_space.low, action_space.high
-        )
-    raise ValueError(
-        f"env_id: the jax engine needs a Discrete or flat Box action space, {spec.env_id} has {action_space}"
-    )
+    return config_from_spec(spec, obs_space.shape[0], False, action_space.shape[0], action_space.low, action_space.high)
 
 
 def evaluate(
@@ -108,11 +102,11 @@ def _compiled(config: ppo.Config, learner: ppo.Learner, member: ppo.Member) -> t
 
 def train_host(files: RunFiles, on_update: Callable[..., None] | None) -> None:
     """Train ``files.spec`` on its host-stepped vector env, writing ``files`` as training goes."""
-    from clipdecay.engines.jax import member_of, update_row
+    from clipdecay.engines.jax import member_of
 
     spec = files.spec
     env = make_vec_env(spec, monitor_path=files.run_dir / rundir.MONITOR_FILE)
-    config = _spaces_config(spec, env)
+    config = spaces_config(spec, env)
     eval_env = make_vec_env(spec, for_evaluation=True) if spec.eval_freq > 0 else None
     # EvalCallback counts env.step calls (vector steps): it evaluates every eval_freq // n_envs of them
     eval_every = max(spec.eval_freq // spec.n_envs, 1) if spec.eval_freq > 0 else 0
@@ -150,7 +144,7 @@ def train_host(files: RunFiles, on_update: Callable[..., None] | None) -> None:
             new_obs, rewards, dones, infos = env.step(env_action)
             num_timesteps += n_envs
             calls += 1
-            files.returns_seen([info["episode"]["r"] for info in infos if "episode" in info])
+            files.episodes_seen([(info["episode"]["r"], info["episode"]["l"]) for info in infos if "episode" in info])
             if eval_every and calls % eval_every == 0:
                 sync_envs_normalization(env, eval_env)
                 files.evaluation(num_timesteps, *evaluate(eval_env, predict, params, spec.eval_episodes))
@@ -177,15 +171,18 @@ def train_host(files: RunFiles, on_update: Callable[..., None] | None) -> None:
         learner, info = learn(learner, rollout, jnp.int32(num_timesteps), member, learn_key)
         info = jax.device_get(info)
         fps = int(num_timesteps / max(time.time() - started, 1e-9))
-        row = {**update_row(index + 1, info, fps), "timestep": num_timesteps}
-        files.update(row)
+        row = files.update(index + 1, num_timesteps, info, fps)
         if not bool(finite(learner.params)):
             env.close()
             files.failed(FloatingPointError(f"parameters are not finite after update {index + 1}"))
             return
         if on_update is not None:
             on_update([row], [files], 1)
+    files.done(
+        functools.partial(
+            save_policy, spec=spec, env=env, config=config, params=learner.params, num_timesteps=num_timesteps
+        )
+    )
     env.close()
     if eval_env is not None:
         eval_env.close()
-    files.done()
