@@ -70,3 +70,17 @@ def test_the_report_loader_counts_a_compressed_run(tmp_path) -> None:
     (packed,) = load_runs(tmp_path).runs
     assert len(plain) == 1 and packed.episodes["r"].tolist() == plain[0].episodes["r"].tolist() == [9.0, 12.0]
     assert packed.updates is not None and packed.evaluations is not None
+
+
+def test_clipdecay_compress_packs_finished_runs_only(tmp_path, capsys) -> None:
+    from clipdecay.cli import main
+
+    done = finished_run(tmp_path / "done")
+    running = tmp_path / "running"
+    running.mkdir()
+    (running / rundir.UPDATES_FILE).write_text(UPDATES)
+    assert main(["compress", str(tmp_path)]) == 0
+    assert "compressed 3 file(s) in 1 finished run(s)" in capsys.readouterr().out
+    assert rundir.csv_path(done, rundir.UPDATES_FILE).name == "updates.csv.gz"
+    assert (running / rundir.UPDATES_FILE).exists()  # a run still writing is left alone
+    assert main(["compress", str(tmp_path / "nope")]) == 2

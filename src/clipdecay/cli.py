@@ -92,7 +92,20 @@ def _parser() -> argparse.ArgumentParser:
         metavar="TABLE1_CSV",
         help="a table1.csv of an earlier report: says per cell whether our mean lies inside its interval",
     )
+    compress = commands.add_parser(
+        "compress", help="gzip the CSV files of every finished run under a directory (to commit results small)"
+    )
+    compress.add_argument("runs", type=Path, help="a directory of run directories")
     return parser
+
+
+def _compress(args: argparse.Namespace) -> int:
+    if not args.runs.is_dir():
+        raise UsageError(f"runs: {args.runs} is not a directory")
+    finished = sorted(path.parent for path in args.runs.rglob(rundir.RESULT_FILE))
+    written = sum(len(rundir.compress(run_dir)) for run_dir in finished)
+    print(f"compressed {written} file(s) in {len(finished)} finished run(s) under {args.runs}")
+    return 0
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -255,7 +268,7 @@ def _report(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    command = {"train": _train, "run": _run, "list": _list, "report": _report}[args.command]
+    command = {"train": _train, "run": _run, "list": _list, "report": _report, "compress": _compress}[args.command]
     try:
         return command(args)
     except (UsageError, SpecError, rundir.RunDirMismatch, ValueError) as err:
