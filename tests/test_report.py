@@ -161,7 +161,9 @@ def test_report_is_reproducible(hand_made, tmp_path: Path) -> None:
 # Our Pendulum-v0 seeds k = 0, 1, 2 return PENDULUM[schedule] + k in every episode; the authors' single
 # run per schedule returns AUTHORS[schedule]: below all our seeds, tied with the middle one, above all.
 PENDULUM = BASES["Pendulum-v0"]
-AUTHORS = {"constant": ("0.2", -300.0), "linear": ("lin_0.2", -189.0), "exponential": ("exp_0.2", -100.0)}
+# config.yml's clip_range for constant and linear; rl-zoo has no exponential string (it trains any
+# "<name>_<x>" as linear), so that run says its schedule the way the authors' fork did, in args.yml
+AUTHORS = {"constant": ("0.2", -300.0), "linear": ("lin_0.2", -189.0), "exponential": ("0.2", -100.0)}
 
 
 @pytest.fixture(scope="module")
@@ -183,7 +185,9 @@ def with_authors(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, 
             )
     for run_id, (schedule, (clip_range, value)) in enumerate(AUTHORS.items(), start=1):
         episodes = [(value, 10, 0.1 * (k + 1)) for k in range(120)]
-        write_zoo_run(authors, "Pendulum-v0", run_id, [(1000.0, episodes)], clip_range=clip_range)
+        folder = write_zoo_run(authors, "Pendulum-v0", run_id, [(1000.0, episodes)], clip_range=clip_range)
+        if schedule == "exponential":
+            (folder / "Pendulum-v0" / "args.yml").write_text("schedule: exp\n")
     write_zoo_run(authors, "CartPole-v1", 1, [(1000.0, [(500.0, 500, 1.0)])])  # a task we did not run
     broken = write_zoo_run(authors, "CartPole-v1", 2, [(1000.0, [(500.0, 500, 1.0)])])
     (broken / "0.monitor.csv").write_text("r\n")  # no header line: unreadable, listed as excluded
