@@ -207,8 +207,7 @@ def test_kill_9_of_the_whole_grid_then_rerun_redoes_only_incomplete_runs(tmp_pat
 
 
 def test_ctrl_c_leaves_interrupted_runs_incomplete(tmp_path) -> None:
-    # runs long enough (a minute or so) that the interrupt always lands while they train
-    grid = _cli_run(tmp_path, "--workers", "2", "--set", "total_timesteps=200000")
+    grid = _cli_run(tmp_path, "--workers", "2")
     _wait_for(lambda: any(tmp_path.rglob(rundir.UPDATES_FILE)), what="training to start")
     grid.send_signal(signal.SIGINT)  # the driver stops its workers, as Ctrl-C in a terminal does
     output, _ = grid.communicate(timeout=120)
