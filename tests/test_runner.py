@@ -207,10 +207,13 @@ def test_kill_9_of_the_whole_grid_then_rerun_redoes_only_incomplete_runs(tmp_pat
 
 
 def test_ctrl_c_leaves_interrupted_runs_incomplete(tmp_path) -> None:
-    grid = _cli_run(tmp_path, "--workers", "2")
+    # 40,960 steps a run (tens of seconds): long enough that the interrupt lands while the runs train
+    # on a loaded machine, where the tiny grid can finish first; short enough that the grid is gone
+    # well within the timeout whatever is still finishing
+    grid = _cli_run(tmp_path, "--workers", "2", "--set", "total_timesteps=40960")
     _wait_for(lambda: any(tmp_path.rglob(rundir.UPDATES_FILE)), what="training to start")
     grid.send_signal(signal.SIGINT)  # the driver stops its workers, as Ctrl-C in a terminal does
-    output, _ = grid.communicate(timeout=120)
+    output, _ = grid.communicate(timeout=300)
     assert grid.returncode == 130, output
     assert "interrupted (rerun to finish them)" in output
     results = [rundir.read_result(path.parent) for path in tmp_path.rglob(rundir.SPEC_FILE)]
