@@ -137,7 +137,14 @@ def _wait_for(condition, timeout: float = 120.0, what: str = "condition") -> Non
 def _cli_run(out: Path, *extra: str) -> subprocess.Popen:
     args = ["run", "quick", "--schedules", "constant", "linear", "--seed-list", "0", "1", "--out", str(out), "--quiet"]
     args += [arg for key, value in TINY.items() for arg in ("--set", f"{key}={value}")]
-    code = "import sys; from clipdecay.cli import main; sys.exit(main(sys.argv[1:]))"
+    # SIGINT back to Python's handler, as in a terminal's foreground job: a command that a
+    # non-interactive shell starts in the background (`make test &`, `nohup ... &`, some CI
+    # runners) inherits SIGINT ignored, and Python keeps an ignored SIGINT ignored, so the driver
+    # would not see the test's Ctrl-C at all (the cause of the Ctrl-C test's failures on two CI runs)
+    code = (
+        "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "from clipdecay.cli import main; sys.exit(main(sys.argv[1:]))"
+    )
     return subprocess.Popen([sys.executable, "-c", code, *args, *extra], stdout=subprocess.PIPE, text=True)
 
 
@@ -207,13 +214,12 @@ def test_kill_9_of_the_whole_grid_then_rerun_redoes_only_incomplete_runs(tmp_pat
 
 
 def test_ctrl_c_leaves_interrupted_runs_incomplete(tmp_path) -> None:
-    # 40,960 steps a run (tens of seconds): long enough that the interrupt lands while the runs train
-    # on a loaded machine, where the tiny grid can finish first; short enough that the grid is gone
-    # well within the timeout whatever is still finishing
-    grid = _cli_run(tmp_path, "--workers", "2", "--set", "total_timesteps=40960")
+    # 200,000 steps a run (minutes): no run can finish between the signal and the driver's exit, so
+    # an exit within the timeout is the interrupt's doing (the driver gives its workers 10 s)
+    grid = _cli_run(tmp_path, "--workers", "2", "--set", "total_timesteps=200000")
     _wait_for(lambda: any(tmp_path.rglob(rundir.UPDATES_FILE)), what="training to start")
     grid.send_signal(signal.SIGINT)  # the driver stops its workers, as Ctrl-C in a terminal does
-    output, _ = grid.communicate(timeout=300)
+    output, _ = grid.communicate(timeout=120)
     assert grid.returncode == 130, output
     assert "interrupted (rerun to finish them)" in output
     results = [rundir.read_result(path.parent) for path in tmp_path.rglob(rundir.SPEC_FILE)]
