@@ -9,6 +9,13 @@ evaluation off):
   rate is the aggregate, members x steps / seconds. (A host-stepped task's group runs its members one
   after another, so its rate would be the single run's: not measured.)
 
+Every row is also set against its ceiling (``benchmarks/roofline.py``, which owns that measurement:
+``roofline.measure_ceiling`` runs here in its own fresh process, once for a single run and once for
+the group's size): the jax engine's compiled update alone plus its rollout alone, on the task's real
+shapes; "% of ceiling" = the row's steps/s / the ceiling steps/s of the same member count (sb3 and
+single runs against the single run's ceiling, a group against the group's). A host-stepped task has
+no compiled rollout to time: its rows say "-" and its parts are in the second table.
+
 steps/s = total env steps / (wall seconds of the call - compile seconds in it), where compile is what
 JAX reports of its tracing, lowering and XLA compilation (``jax.monitoring`` events
 ``/jax/core/compile/*``), reported beside it; every ratio is against the sb3 run of the same task. Each
@@ -34,6 +41,7 @@ import concurrent.futures
 import multiprocessing
 import os
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -41,6 +49,9 @@ from typing import Any, NamedTuple
 
 from clipdecay.engines.jax.envs import is_jax_env
 from clipdecay.spec import RunSpec, load_suite
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import roofline  # noqa: E402  (benchmarks/roofline.py: the ceiling's one owner)
 
 DEFAULT_ENVS = ("CartPole-v1", "Acrobot-v1", "Pendulum-v0", "HopperBulletEnv-v0")
 # Budgets that keep the whole default benchmark near 15 minutes on 2 cores: CartPole's full 1e5 steps
@@ -187,6 +198,8 @@ def main() -> None:
                         help=f"budget per run, per task (defaults: {DEFAULT_TIMESTEPS})")  # fmt: skip
     parser.add_argument("--group-seeds", type=int, default=10, help="seeds per schedule in the jax group")
     parser.add_argument("--cores", type=int, default=None, help="pin each measurement to this many cores")
+    parser.add_argument("--ceiling-repeats", type=int, default=roofline.DEFAULT_REPEATS,
+                        help="timed calls of each program of the ceiling (benchmarks/roofline.py)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("runs/engine-speed.md"), help="the Markdown table")
     args = parser.parse_args()
     budgets = dict(DEFAULT_TIMESTEPS)
@@ -197,6 +210,7 @@ def main() -> None:
     suite = load_suite("paper")
     rows: list[tuple[str, ...]] = []
     host_rows: list[tuple[str, ...]] = []
+    ceiling_rows: list[dict[str, Any]] = []
     for env_id in args.envs:
         overrides = {"total_timesteps": budgets[env_id], "eval_freq": 0}
         spec = suite.spec(env_id, "constant", 0, overrides)
@@ -206,16 +220,22 @@ def main() -> None:
         result = measure(args.cores, time_sb3, spec)
         timings = {"sb3": Timing(result["steps"], result["wall"], 0.0)}
         members = {"jax": [jax_spec]}
+        sizes = {"sb3": 1, "jax": 1}  # the member count of each row, whose ceiling it is set against
         if is_jax_env(env_id):  # a host-stepped task's group would run its members one after another
-            group = [
-                suite.spec(env_id, schedule, seed, overrides, engine="jax")
-                for schedule in suite.schedules
-                for seed in range(args.group_seeds)
-            ]
+            group = roofline.group_specs(env_id, len(suite.schedules) * args.group_seeds, overrides)
             members[f"jax group of {len(group)}"] = group
+            sizes[f"jax group of {len(group)}"] = len(group)
         for name, specs in members.items():
             result = measure(args.cores, time_jax, specs)
             timings[name] = Timing(result["steps"], result["wall"], result["compile"])
+        ceilings: dict[int, float] = {}
+        if is_jax_env(env_id):
+            for size in sorted(set(sizes.values())):
+                specs = members["jax"] if size == 1 else members[f"jax group of {size}"]
+                ceiling = measure(args.cores, roofline.measure_ceiling, specs, args.ceiling_repeats)
+                ceilings[size] = ceiling["ceiling"]
+                ceiling_rows.append(ceiling)
+                print(f"{env_id} ceiling x{size}: {ceiling['ceiling']:,.0f} steps/s", flush=True)
         if not is_jax_env(env_id):
             parts = measure(args.cores, time_host_parts, jax_spec)
             per_rollout = (timings["jax"].first - timings["jax"].compile) / rollouts
@@ -235,6 +255,7 @@ def main() -> None:
             )
         for name, timing in timings.items():
             print(f"{env_id} {name}: {timing}", flush=True)
+            ceiling = ceilings.get(sizes[name])
             rows.append(
                 (
                     env_id,
@@ -244,11 +265,17 @@ def main() -> None:
                     f"{timing.compile:.1f}" if name != "sb3" else "-",
                     f"{timing.rate:,.0f}",
                     f"{timing.rate / timings['sb3'].rate:.2f}",
+                    "-" if ceiling is None else f"{ceiling:,.0f}",
+                    "-" if ceiling is None else f"{100 * timing.rate / ceiling:.0f}%",
                 )
             )
 
-    header = ("task", "engine", "env steps", "wall s", "compile s", "steps/s", "x sb3")
+    header = ("task", "engine", "env steps", "wall s", "compile s", "steps/s", "x sb3", "ceiling steps/s", "% of ceiling")
     markdown = "# Engine speed: env steps per second\n\n" + markdown_table(header, rows)
+    if ceiling_rows:
+        markdown += "\n\nThe ceilings (benchmarks/roofline.py, each alone in a fresh process):\n\n" + roofline.table(
+            ceiling_rows
+        )
     if host_rows:
         host_header = (
             "task",
@@ -275,9 +302,7 @@ def main() -> None:
     print(f"written: {args.out}")
 
 
-def markdown_table(header: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:
-    lines = [header, ("---",) * len(header), *rows]
-    return "\n".join("| " + " | ".join(line) + " |" for line in lines)
+markdown_table = roofline.markdown_table
 
 
 if __name__ == "__main__":
