@@ -28,7 +28,15 @@ stepped with random actions; (b) the update: the jax engine's jitted ``ppo.make_
 rollout's worth of data; and the jitted policy step the host path calls once per vector step. The run's
 seconds per rollout are set against their sum.
 
+With ``--peers`` (CartPole-v1 and Acrobot-v1 only) the same run also measures sbx (one run) and
+rejax 0.1.3 (one run and a vmapped group of as many seeds as the jax group has members) on the same
+spec, each in its own venv made by ``benchmarks/peers.py`` (its docstring: the pins, how each spec
+field maps onto each peer and what cannot be matched). A peer that cannot be installed or run gets a
+row that says so and why. Making the venvs needs PyPI and minutes (``benchmarks/peers.py --setup``
+makes them ahead).
+
     .venv/bin/python benchmarks/engine_speed.py                     # the defaults: about 15 minutes on 2 cores
+    .venv/bin/python benchmarks/engine_speed.py --envs CartPole-v1 Acrobot-v1 --peers   # with sbx and rejax
     .venv/bin/python benchmarks/engine_speed.py --envs CartPole-v1 --timesteps CartPole-v1=200000
     .venv/bin/python benchmarks/engine_speed.py --timesteps CartPole-v1=2048 Acrobot-v1=4096 Pendulum-v0=2048 \\
         HopperBulletEnv-v0=2048 --group-seeds 2 --out /tmp/speed.md     # a smoke test
@@ -51,6 +59,7 @@ from clipdecay.engines.jax.envs import is_jax_env
 from clipdecay.spec import RunSpec, load_suite
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import peers  # noqa: E402  (benchmarks/peers.py: sbx and rejax in their own venvs)
 import roofline  # noqa: E402  (benchmarks/roofline.py: the ceiling's one owner)
 
 DEFAULT_ENVS = ("CartPole-v1", "Acrobot-v1", "Pendulum-v0", "HopperBulletEnv-v0")
@@ -200,6 +209,8 @@ def main() -> None:
     parser.add_argument("--cores", type=int, default=None, help="pin each measurement to this many cores")
     parser.add_argument("--ceiling-repeats", type=int, default=roofline.DEFAULT_REPEATS,
                         help="timed calls of each program of the ceiling (benchmarks/roofline.py)")  # fmt: skip
+    parser.add_argument("--peers", action="store_true",
+                        help=f"also sbx and rejax on {', '.join(peers.PEER_ENVS)} (own venvs; network)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("runs/engine-speed.md"), help="the Markdown table")
     args = parser.parse_args()
     budgets = dict(DEFAULT_TIMESTEPS)
@@ -211,6 +222,8 @@ def main() -> None:
     rows: list[tuple[str, ...]] = []
     host_rows: list[tuple[str, ...]] = []
     ceiling_rows: list[dict[str, Any]] = []
+    unavailable: list[tuple[str, str, str]] = []  # (task, peer, why)
+    peer_versions: dict[str, dict[str, str]] = {}
     for env_id in args.envs:
         overrides = {"total_timesteps": budgets[env_id], "eval_freq": 0}
         spec = suite.spec(env_id, "constant", 0, overrides)
@@ -228,6 +241,18 @@ def main() -> None:
         for name, specs in members.items():
             result = measure(args.cores, time_jax, specs)
             timings[name] = Timing(result["steps"], result["wall"], result["compile"])
+        if args.peers and env_id in peers.PEER_ENVS:
+            group_size = len(members[f"jax group of {len(group)}"]) if is_jax_env(env_id) else 0
+            for result in peers.rows_for(env_id, spec, group_size, args.cores):
+                name = peers.row_name(result)
+                sizes[name] = result["members"]
+                if "error" in result:
+                    unavailable.append((env_id, name, result["error"]))
+                    continue
+                # rejax compiles ahead of time (seconds exclude it), sbx inside learn (JAX's events)
+                wall = result["seconds"] + (result["compile"] if result["peer"] == "rejax" else 0.0)
+                timings[name] = Timing(result["steps"], wall, result["compile"])
+                peer_versions[name] = result.get("versions", {})
         ceilings: dict[int, float] = {}
         if is_jax_env(env_id):
             for size in sorted(set(sizes.values())):
@@ -270,7 +295,21 @@ def main() -> None:
                 )
             )
 
-    header = ("task", "engine", "env steps", "wall s", "compile s", "steps/s", "x sb3", "ceiling steps/s", "% of ceiling")
+        for task, name, why in unavailable:
+            if task == env_id:
+                rows.append((env_id, name, "-", "-", "-", "unavailable", "-", "-", "-"))
+
+    header = (
+        "task",
+        "engine",
+        "env steps",
+        "wall s",
+        "compile s",
+        "steps/s",
+        "x sb3",
+        "ceiling steps/s",
+        "% of ceiling",
+    )
     markdown = "# Engine speed: env steps per second\n\n" + markdown_table(header, rows)
     if ceiling_rows:
         markdown += "\n\nThe ceilings (benchmarks/roofline.py, each alone in a fresh process):\n\n" + roofline.table(
@@ -290,6 +329,15 @@ def main() -> None:
         )
         markdown += "\n\nOne rollout of a host-stepped task, its parts alone (seconds):\n\n" + markdown_table(
             host_header, host_rows
+        )
+    if peer_versions:
+        markdown += "\n\nPeers' versions (each in its own venv, benchmarks/peers.py):\n\n" + "\n".join(
+            f"- {name}: " + ", ".join(f"{k} {v}" for k, v in versions.items())
+            for name, versions in peer_versions.items()
+        )
+    if unavailable:
+        markdown += "\n\nPeers not measured, and why:\n\n" + "\n".join(
+            f"- {task}, {name}: {why}" for task, name, why in unavailable
         )
     cores = "all cores" if args.cores is None else f"{args.cores} core(s)"
     markdown += (

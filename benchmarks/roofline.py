@@ -103,7 +103,8 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
 
     Returns a JSON-able dict: ``env_id``, ``members``, ``steps_per_call`` (env steps of all members in
     one rollout), ``update_s``, ``rollout_s``, ``ceiling`` (steps/s), ``call_s``, ``call_rate``,
-    ``compile_s`` (the three programs' ahead-of-time lowering and compilation; ``compile_parts_s`` each) and the raw ``*_times``.
+    ``compile_s`` (the three programs' ahead-of-time lowering and compilation; ``compile_parts_s``
+    each) and the raw ``*_times``.
     """
     import jax
     import jax.numpy as jnp

@@ -7,6 +7,7 @@ can differ by 2x either way.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -17,6 +18,12 @@ from pathlib import Path
 import pytest
 
 BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
+
+
+def _env() -> dict[str, str]:
+    """The environment of a benchmark subprocess: this checkout's src first on the path."""
+    path = [str(BENCHMARKS.parent / "src"), *filter(None, [os.environ.get("PYTHONPATH")])]
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
 
 
 @pytest.mark.slow
@@ -41,7 +48,7 @@ def test_roofline_smoke(tmp_path: Path) -> None:
         "--json",
         str(out),
     ]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(BENCHMARKS.parent / "src"), os.environ.get("PYTHONPATH", "")])}
+    env = _env()
     done = subprocess.run(command, capture_output=True, text=True, timeout=300, env=env)
     assert done.returncode == 0, done.stderr[-3000:]
 
@@ -68,7 +75,7 @@ def test_roofline_smoke(tmp_path: Path) -> None:
 
 def test_roofline_refuses_a_host_stepped_task() -> None:
     """A task without a compiled rollout is a usage error, not a silent row."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(BENCHMARKS.parent / "src"), os.environ.get("PYTHONPATH", "")])}
+    env = _env()
     done = subprocess.run(
         [sys.executable, str(BENCHMARKS / "roofline.py"), "--envs", "HopperBulletEnv-v0"],
         capture_output=True,
@@ -78,3 +85,51 @@ def test_roofline_refuses_a_host_stepped_task() -> None:
     )
     assert done.returncode == 2
     assert "HopperBulletEnv-v0" in done.stderr
+
+
+def _peers_module():
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        import peers
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    return peers
+
+
+def test_peer_spec_is_the_paper_spec() -> None:
+    """What the peers get is the paper suite's CartPole-v1 spec, field by field (no venv, no network)."""
+    from clipdecay.spec import load_suite
+
+    peers = _peers_module()
+    spec = load_suite("paper").spec("CartPole-v1", "constant", 0, {"total_timesteps": 4096, "eval_freq": 0})
+    fields = peers.peer_spec(spec)
+    assert json.loads(json.dumps(fields)) == fields  # it crosses a process boundary as JSON
+    assert {k: fields[k] for k in ("n_envs", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda")} == {
+        "n_envs": 8,
+        "n_steps": 32,
+        "batch_size": 256,
+        "n_epochs": 20,
+        "gamma": 0.98,
+        "gae_lambda": 0.8,
+    }
+    assert (fields["learning_rate"], fields["learning_rate_schedule"]) == (1e-3, "linear")
+    assert (fields["clip_range"], fields["clip_schedule"]) == (0.2, "constant")
+    assert (fields["net_arch_pi"], fields["net_arch_vf"], fields["activation"]) == ([64, 64], [64, 64], "tanh")
+    assert fields["total_timesteps"] == 4096
+
+
+def test_a_peer_that_cannot_be_installed_is_a_row_that_says_why(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No silent skip: an install failure becomes a row with the reason."""
+    from clipdecay.spec import load_suite
+
+    peers = _peers_module()
+
+    def no_venv(peer: str, log: object = None) -> Path:
+        raise peers.PeerUnavailable(f"{peer}: `pip install ...` failed: no network")
+
+    monkeypatch.setattr(peers, "ensure_venv", no_venv)
+    spec = load_suite("paper").spec("CartPole-v1", "constant", 0, {"eval_freq": 0})
+    rows = peers.rows_for("CartPole-v1", spec, 30, None, log=io.StringIO())
+    assert [(r["peer"], r["members"]) for r in rows] == [("sbx", 1), ("rejax", 1), ("rejax", 30)]
+    assert all("no network" in r["error"] for r in rows)
+    assert peers.row_name(rows[2]) == "rejax, vmapped group of 30 seeds"
