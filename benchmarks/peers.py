@@ -24,13 +24,15 @@ batch_size, n_epochs, learning rate, gamma, gae_lambda, clip range (constant 0.2
 schedule), ent_coef, vf_coef, max_grad_norm, pi/vf MLP sizes, tanh, VecNormalize's obs/reward
 normalization (Acrobot), total steps; evaluation off. How each peer takes them, and what it cannot match:
 
-* **sbx 0.28** (``sbx.PPO``, SB3's API, SB3's ``VecEnv`` stack stepped on the host, a jitted
-  update per minibatch loop): every field by its SB3 name; ``policy_kwargs=dict(net_arch=dict(pi=...,
+* **sbx 0.28** (``sbx.PPO``, SB3's API: SB3's ``VecEnv`` stack stepped on the host, one jitted
+  gradient step per minibatch called from SB3's Python loops): every field by its SB3 name; ``policy_kwargs=dict(net_arch=dict(pi=...,
   vf=...), activation_fn=flax.linen.tanh, ortho_init=True)``; CartPole's linear learning rate as SB3's
   schedule ``lambda p: p * 1e-3``; Acrobot's normalization as SB3's ``VecNormalize(norm_obs, norm_reward,
   gamma)``; the paper's terminal time-limit cut (``bootstrap_timeouts: false``) by dropping
   ``TimeLimit.truncated`` as ``clipdecay.envs.TimeoutsAsTerminal`` does. Not matched: sbx's
-  ``ortho_init`` initialises only the action head orthogonally (ours: every layer, SB3's gains). Its
+  ``ortho_init`` initialises only the action head orthogonally (ours: every layer, SB3's gains); sbx
+  keeps actor and critic in two train states, each with its own Adam and its own global-norm clip
+  at max_grad_norm (ours: one Adam and one clip over both networks, the loss weighted by vf_coef). Its
   rate counts from the start of ``learn`` minus JAX's compile events (as engine_speed does for ours).
 * **rejax 0.1.3** (``rejax.PPO.create``; the whole run is one ``jit``, gymnax's env): ``num_envs`` =
   n_envs, ``num_steps`` = n_steps, ``num_minibatches`` = n_steps * n_envs / batch_size, ``num_epochs`` =
