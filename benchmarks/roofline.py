@@ -159,7 +159,11 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
     update_times = _timed(call_learn, repeats)
 
     # --- the rollout alone: the engine's Program.update with a learn that only consumes the buffer --
+    stubbed = []
+
     def make_learn_stub(config: ppo.Config) -> Any:
+        stubbed.append(config)
+
         def learn(learner: Any, rollout: Any, num_timesteps: Any, member: Any, key: Any) -> Any:
             sink = sum(jnp.sum(x.astype(jnp.float32)) for x in jax.tree.leaves(rollout))
             zero = jnp.float32(0)
@@ -170,6 +174,11 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
 
     with unittest.mock.patch.object(ppo, "make_learn", make_learn_stub):
         rollout_program = ppo.make_train(config, env)
+    if not stubbed:  # else the "rollout" would silently include the update
+        raise RuntimeError(
+            "ppo.make_train no longer looks up ppo.make_learn, so the rollout cannot be timed apart; "
+            "time it through a rollout function of the engine's own instead"
+        )
     program = ppo.make_train(config, env)
     init = jax.jit(program.init)
     runners = stack([init(member_of(s)) for s in specs])  # one member at a time, as the engine does
