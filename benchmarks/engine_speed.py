@@ -16,7 +16,7 @@ measurement runs alone in a fresh process (``spawn``: no compile cache carries o
 to that many cores, default all: sb3 uses one torch thread, XLA as many threads as it is given).
 
 For a host-stepped task (HopperBulletEnv-v0) the parts of one rollout (n_envs x n_steps = 8192 steps)
-are also measured alone: (a) the physics: the same vector env stack (``clipdecay.envs.make_vec_env``)
+are also measured alone: (a) the physics: the same vector env stack (``clipdecay.engines.vec_env.make_vec_env``)
 stepped with random actions; (b) the update: the jax engine's jitted ``ppo.make_learn`` on one
 rollout's worth of data; and the jitted policy step the host path calls once per vector step. The run's
 seconds per rollout are set against their sum.
@@ -104,8 +104,9 @@ def time_host_parts(spec: RunSpec) -> dict[str, float]:
     import jax.numpy as jnp
     import numpy as np
 
-    from clipdecay.engines.jax import config_from_spec, member_of, ppo
-    from clipdecay.envs import make_vec_env
+    from clipdecay.engines.jax import ppo
+    from clipdecay.engines.jax.adapters import config_from_spec, member_of
+    from clipdecay.engines.vec_env import make_vec_env
 
     # (a) the physics: the training vec env stack, random actions, one rollout
     env = make_vec_env(spec)

@@ -4,7 +4,7 @@ Both sides train the same RunSpec with the same PPO hyperparameters on one torch
 
 * plain: ``PPO(...)`` on SB3's own ``make_vec_env`` (Monitor in memory), ``learn(T)``, nothing else;
 * engine: ``clipdecay.engines.sb3.train(spec, run_dir)``: monitor.csv, updates.csv, spec.json,
-  result.json and model.zip written, the wrapper stack of clipdecay.envs.
+  result.json and model.zip written, the wrapper stack of clipdecay.engines.vec_env.
 
 Evaluation is off on both sides (it is work the user asks for, not overhead). The two alternate
 (plain, engine, plain, engine, ...) so that drift of the machine hits both; the medians are compared.
@@ -26,7 +26,7 @@ from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
 from clipdecay.engines.sb3 import build_model, train
-from clipdecay.envs import check_env_id
+from clipdecay.registry import check_env_id
 from clipdecay.spec import RunSpec, load_suite
 
 

@@ -377,7 +377,8 @@ def test_no_compiled_program_runs_a_batched_lapack_kernel(env_id) -> None:
     """
     import re
 
-    from clipdecay.engines.jax import _compiled, config_from_spec
+    from clipdecay.engines.jax.adapters import config_from_spec
+    from clipdecay.engines.jax.driver import _compiled
     from clipdecay.engines.jax.envs import make_jax_env
 
     env = make_jax_env(env_id)
@@ -405,10 +406,9 @@ POLICIES = {
 
 def engine_config(spec) -> ppo.Config:
     """The ``ppo.Config`` the engine trains ``spec`` with (compiled path: the JAX env's spaces)."""
-    from clipdecay.engines.jax import config_from_spec
+    from clipdecay.engines.jax.adapters import config_from_spec, spaces_config
     from clipdecay.engines.jax.envs import is_jax_env, make_jax_env
-    from clipdecay.engines.jax.host import spaces_config
-    from clipdecay.envs import make_vec_env
+    from clipdecay.engines.vec_env import make_vec_env
 
     if not is_jax_env(spec.env_id):
         env = make_vec_env(spec)
@@ -429,7 +429,7 @@ def test_the_sb3_model_is_the_jax_policy(tmp_path, env_id) -> None:
 
     from clipdecay.engines.jax import normalize as vecnorm
     from clipdecay.engines.jax.sb3_model import save_compiled_policy, save_policy
-    from clipdecay.envs import make_vec_env
+    from clipdecay.engines.vec_env import make_vec_env
 
     spec = jax_spec(env_id, **POLICIES[env_id])
     config = engine_config(spec)
@@ -508,7 +508,7 @@ def test_sb3_evaluates_the_saved_model_as_the_engine_did(tmp_path, env_id) -> No
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import VecNormalize, unwrap_vec_normalize
 
-    from clipdecay.envs import make_vec_env
+    from clipdecay.engines.vec_env import make_vec_env
 
     overrides = FINAL_EVALUATION[env_id]
     spec = jax_spec(

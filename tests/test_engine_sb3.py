@@ -221,13 +221,15 @@ def test_tensorboard_logs(tmp_path) -> None:
 
 
 def test_list_shows_status(tmp_path, capsys) -> None:
+    """``list`` takes each run's status from ``rundir.status``: a run of another budget is no done run of
+    the suite's spec, and the line says which field differs."""
     assert cli_train(tmp_path, "--timesteps", "512", schedule="linear", seed=2) == 0
     capsys.readouterr()
     assert main(["list", "quick", "--out", str(tmp_path)]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 15
-    assert (
-        sum(line.startswith("done") for line in lines) == 1 and sum(line.startswith("pending") for line in lines) == 14
-    )
+    mismatched = [line for line in lines if line.startswith("mismatch")]
+    assert len(mismatched) == 1 and sum(line.startswith("pending") for line in lines) == 14
+    assert "seed_2" in mismatched[0] and "total_timesteps: 512 -> 100000" in mismatched[0]
     assert main(["list", "quick", "--as-train-args"]) == 0
     assert capsys.readouterr().out.splitlines()[0] == "--suite quick --env CartPole-v1 --schedule constant --seed 0"

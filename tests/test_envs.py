@@ -7,7 +7,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from clipdecay.envs import PENDULUM_V0, EpisodeStamp, check_env_id, make_vec_env
+from clipdecay.engines.vec_env import EpisodeStamp, make_vec_env
+from clipdecay.registry import PENDULUM_V0, check_env_id
 from clipdecay.spec import load_suite
 
 
@@ -59,7 +60,18 @@ def test_importing_clipdecay_envs_registers_pendulum_v0() -> None:
         "env = gym.make('Pendulum-v0')\n"
         "print(type(env.unwrapped).__name__, env.spec.max_episode_steps, env.spec.entry_point)"
     )
-    assert made == "PendulumV0Env 200 clipdecay.envs:PendulumV0Env"
+    assert made == "PendulumV0Env 200 clipdecay.registry:PendulumV0Env"
+
+
+def test_building_a_spec_imports_no_sb3() -> None:
+    """The spec checks env ids through the gymnasium-only registry: no SB3, no torch, no engine."""
+    loaded = fresh_python(
+        "import sys\n"
+        "from clipdecay import load_suite\n"
+        "load_suite('paper').spec('Pendulum-v0', 'linear', 0)\n"
+        "print([m for m in ('stable_baselines3', 'torch', 'clipdecay.engines') if m in sys.modules])"
+    )
+    assert loaded == "[]"
 
 
 def test_importing_clipdecay_stays_light() -> None:

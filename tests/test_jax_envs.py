@@ -34,7 +34,7 @@ from clipdecay.engines.jax.normalize import (
     update_obs,
     update_running_mean_std,
 )
-from clipdecay.envs import check_env_id
+from clipdecay.registry import check_env_id
 
 # The physical state of each env, in Gymnasium's ``env.unwrapped.state`` order, as gymnax names it.
 STATE_FIELDS: dict[str, tuple[str, ...]] = {

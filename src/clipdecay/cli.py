@@ -151,14 +151,11 @@ def _train(args: argparse.Namespace) -> int:
             bar.close()
     result = rundir.read_result(run_dir) or {}
     print(
-        f"done: {run_dir}  last100 {_fmt(result.get('last100'))}  mean_all {_fmt(result.get('mean_all'))}  "
+        f"done: {run_dir}  last100 {runner.format_metric(result.get('last100'))}  "
+        f"mean_all {runner.format_metric(result.get('mean_all'))}  "
         f"episodes {result.get('episodes')}  {result.get('wall_seconds', 0):.0f}s"
     )
     return 0
-
-
-def _fmt(value: float | None) -> str:
-    return "n/a" if value is None else f"{value:.2f}"
 
 
 def _progress_bar(total: int, label: str) -> Any:
@@ -171,7 +168,8 @@ def _progress_bar(total: int, label: str) -> Any:
 def _show_update(bar: Any, row: dict[str, Any]) -> None:
     """The engine's progress callback: advance ``bar`` to the update's step, show fps, last100, clip."""
     bar.update(min(row["timestep"], bar.total) - bar.n)
-    bar.set_postfix(fps=row["fps"], last100=_fmt(row["last100"]), clip=f"{row['clip_range']:.3f}", refresh=False)
+    last100 = runner.format_metric(row["last100"])
+    bar.set_postfix(fps=row["fps"], last100=last100, clip=f"{row['clip_range']:.3f}", refresh=False)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -232,9 +230,11 @@ def _list(args: argparse.Namespace) -> int:
             print(f"--suite {args.suite} --env {spec.env_id} --schedule {spec.schedule} --seed {spec.seed}")
             continue
         run_dir = spec.run_dir(args.out)
-        result = rundir.read_result(run_dir)
-        status = result["status"] if result else ("incomplete" if run_dir.exists() else "pending")
-        print(f"{status:10s} {run_dir}")
+        try:
+            print(f"{rundir.status(run_dir, spec.to_json()):10s} {run_dir}")
+        except rundir.RunDirMismatch:  # another experiment is there: say which fields differ
+            differences = rundir.spec_differences(rundir.read_spec(run_dir), spec.to_json())
+            print(f"{'mismatch':10s} {run_dir} (holds another spec: {'; '.join(differences)})")
     return 0
 
 

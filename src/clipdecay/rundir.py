@@ -4,7 +4,7 @@ One directory per run, ``<out>/<suite>/<engine>/<env_id>/<schedule>/seed_<k>/``,
 
 * ``spec.json``        first: ``{"spec": <RunSpec as JSON>, "versions": {package: version}}``
 * ``monitor.csv``      during: SB3 Monitor format plus ``timestep`` and ``env`` columns
-* ``updates.csv``      during: one row per PPO update (``UPDATE_COLUMNS``)
+* ``updates.csv``      during: one row per PPO update (``UPDATE_COLUMNS``, defined here only)
 * ``evaluations.csv``  during, when the spec asks: ``timestep, episode, return, length``
 * ``result.json``      last, atomically: ``status`` done/failed and the headline metrics
 
@@ -12,17 +12,24 @@ A directory without ``result.json`` is incomplete. A finished run's CSV files ma
 (``compress``: ``monitor.csv.gz`` and so on, to keep committed results small); every reader here
 takes either form. This module writes and reads those files; it knows nothing of engines or
 statistics beyond the two headline metrics that ``result.json`` carries.
+
+Engines write a run only through ``start(run_dir, spec, versions)``, which returns a ``RunWriter``
+(``write_episode``, ``write_update``, ``write_evaluation``, then ``write_done`` or ``write_failed``);
+the runner records runs that never reached an engine with ``write_failed(run_dir, error)``.
 """
 
 from __future__ import annotations
 
+import csv
 import gzip
 import json
 import os
 import platform
 import shutil
 import tempfile
-from collections.abc import Mapping, Sequence
+import time
+import traceback
+from collections.abc import Callable, Mapping, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -38,9 +45,7 @@ RESULT_FILE = "result.json"
 MODEL_FILE = "model.zip"  # the trained policy as SB3's PPO (PPO.load), written before result.json
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # its VecNormalize statistics, when the run normalizes
 
-UPDATE_COLUMNS: tuple[str, ...] = (
-    "update",
-    "timestep",
+UPDATE_METRICS: tuple[str, ...] = (
     "progress_remaining",
     "clip_range",
     "clip_fraction",
@@ -50,8 +55,10 @@ UPDATE_COLUMNS: tuple[str, ...] = (
     "value_loss",
     "learning_rate",
     "explained_variance",
-    "fps",
 )
+"""The columns of ``updates.csv`` that PPO's update logs (the jax engine's ``ppo.UpdateInfo`` has these fields)."""
+UPDATE_COLUMNS: tuple[str, ...] = ("update", "timestep", *UPDATE_METRICS, "fps")
+"""The ``updates.csv`` schema: the update's number, env steps so far, its metrics, env steps per second."""
 EVALUATION_COLUMNS: tuple[str, ...] = ("timestep", "episode", "return", "length")
 MONITOR_EXTRA_COLUMNS: tuple[str, ...] = ("timestep", "env")
 
@@ -141,6 +148,30 @@ def read_result(run_dir: Path) -> dict[str, Any] | None:
     """The run's ``result.json``, or None when the run is incomplete."""
     path = Path(run_dir) / RESULT_FILE
     return read_json(path) if path.exists() else None
+
+
+def failure_text(error: BaseException | str) -> str:
+    """The ``error`` of a failed ``result.json``: ``Type: message`` and the traceback, when there is one;
+    a string is taken as it is (a worker that died has no exception to show)."""
+    if isinstance(error, str):
+        return error
+    trace = "".join(traceback.format_exception(error)) if error.__traceback__ is not None else ""
+    return f"{type(error).__name__}: {error}\n{trace}"
+
+
+def write_failed(
+    run_dir: Path, error: BaseException | str, wall_seconds: float | None = None, total_timesteps: int = 0
+) -> None:
+    """Write ``result.json`` with ``status: failed``: the one shape of a failed run's record."""
+    write_result(
+        run_dir,
+        {
+            "status": "failed",
+            "error": failure_text(error),
+            "wall_seconds": wall_seconds,
+            "total_timesteps": total_timesteps,
+        },
+    )
 
 
 def is_done(run_dir: Path) -> bool:
@@ -268,6 +299,149 @@ def _csv_cell(value: Any) -> str:
     if isinstance(value, (float, np.floating)):
         return repr(float(value))
     return str(value)
+
+
+def logged_timestep(run_dir: Path) -> int:
+    """The ``timestep`` of the last complete row of a running run's ``updates.csv`` (0 before the first)."""
+    try:
+        lines = (Path(run_dir) / UPDATES_FILE).read_text().splitlines()
+    except OSError:
+        return 0
+    if len(lines) < 2:
+        return 0
+    try:
+        return int(lines[-1].split(",")[UPDATE_COLUMNS.index("timestep")])
+    except (IndexError, ValueError):  # a row being written
+        return 0
+
+
+# --- writing a run --------------------------------------------------------------------------------
+
+
+class MonitorLog:
+    """``monitor.csv`` as SB3's ``Monitor`` / ``ResultsWriter`` writes it (``load_results`` reads it):
+    a ``#{json header}`` line, then ``r,l,t`` and the extra columns, one flushed row per episode."""
+
+    def __init__(self, path: Path, header: Mapping[str, Any]):
+        self._handle = open(path, "w", newline="\n")
+        self._rows = csv.DictWriter(self._handle, fieldnames=("r", "l", "t", *MONITOR_EXTRA_COLUMNS))
+        self._handle.write(f"#{json.dumps(dict(header))}\n")
+        self._rows.writeheader()
+        self._handle.flush()
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        self._rows.writerow(row)
+        self._handle.flush()
+
+    def close(self) -> None:
+        self._handle.close()
+
+
+class RunWriter:
+    """One run directory, open for writing from ``spec.json`` to ``result.json``; made by ``start``.
+
+    :param run_dir: the run directory.
+    :param spec: the fully resolved spec (``RunSpec.to_json()``).
+    :param versions: library versions for ``spec.json``.
+    :param monitor: write ``monitor.csv`` from ``write_episode``; False when the engine's env stack
+        writes it itself (SB3's ``VecMonitor``).
+    :param evaluations: open ``evaluations.csv`` for ``write_evaluation``.
+    """
+
+    def __init__(
+        self, run_dir: Path, spec: Mapping[str, Any], versions: Mapping[str, str], monitor: bool, evaluations: bool
+    ):
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        (self.run_dir / RESULT_FILE).unlink(missing_ok=True)  # a stale result must not mark this run complete
+        write_spec(self.run_dir, spec, versions)
+        self.started = time.time()
+        self.total_timesteps = 0  # env steps of the last update written
+        self.finished = False  # result.json written (done or failed)
+        self._monitor = None
+        if monitor:
+            self._monitor = MonitorLog(
+                self.run_dir / MONITOR_FILE, {"t_start": self.started, "env_id": spec["env_id"]}
+            )
+        self._updates = CsvLog(self.run_dir / UPDATES_FILE, UPDATE_COLUMNS)
+        self._evaluations = CsvLog(self.run_dir / EVALUATIONS_FILE, EVALUATION_COLUMNS) if evaluations else None
+        self._closed = False
+
+    def write_episode(self, ret: float, length: int, timestep: int, env: int) -> None:
+        """A finished training episode (raw return) ending at global env step ``timestep``, in vector env ``env``."""
+        assert self._monitor is not None, "write_episode needs start(..., monitor=True)"
+        t = round(time.time() - self.started, 6)
+        self._monitor.write({"r": round(float(ret), 6), "l": int(length), "t": t, "timestep": timestep, "env": env})
+
+    def write_update(self, row: Mapping[str, Any]) -> None:
+        """One ``updates.csv`` row: exactly the keys ``UPDATE_COLUMNS``."""
+        if set(row) != set(UPDATE_COLUMNS):
+            missing, extra = sorted(set(UPDATE_COLUMNS) - set(row)), sorted(set(row) - set(UPDATE_COLUMNS))
+            raise ValueError(
+                f"updates.csv row: missing {missing}, unknown {extra}; give exactly rundir.UPDATE_COLUMNS"
+            )
+        self._updates.write(row)
+        self.total_timesteps = int(row["timestep"])
+
+    def write_evaluation(self, timestep: int, returns: Sequence[float], lengths: Sequence[int]) -> None:
+        """One periodic evaluation at env step ``timestep``: one ``evaluations.csv`` row per episode."""
+        assert self._evaluations is not None, "write_evaluation needs start(..., evaluations=True)"
+        for episode, (ret, length) in enumerate(zip(returns, lengths, strict=True)):
+            self._evaluations.write({"timestep": timestep, "episode": episode, "return": ret, "length": length})
+
+    def close(self) -> None:
+        """Close the CSV files (``write_done`` and ``write_failed`` do; closing twice is harmless)."""
+        if self._closed:
+            return
+        self._closed = True
+        for log in (self._monitor, self._updates, self._evaluations):
+            if log is not None:
+                log.close()
+
+    def write_done(self, total_timesteps: int, save_model: Callable[[Path], None] | None = None) -> None:
+        """Close the files, check the returns, let ``save_model(run_dir)`` write ``model.zip``, then write
+        ``result.json`` done with the headline metrics.
+
+        Raises ``FloatingPointError`` (and writes nothing) when an episode return is not finite: the
+        caller records that with ``write_failed``.
+        """
+        self.close()
+        returns = read_monitor(self.run_dir)["r"].to_numpy()
+        if not np.all(np.isfinite(returns)):
+            raise FloatingPointError(f"{int(np.sum(~np.isfinite(returns)))} episode return(s) are not finite")
+        if save_model is not None:
+            save_model(self.run_dir)
+        write_result(
+            self.run_dir,
+            {
+                "status": "done",
+                "error": None,
+                "wall_seconds": time.time() - self.started,
+                "total_timesteps": int(total_timesteps),
+                **headline_metrics(returns),
+            },
+        )
+        self.finished = True
+
+    def write_failed(self, error: BaseException | str, total_timesteps: int | None = None) -> None:
+        """Close the files and write ``result.json`` failed (``total_timesteps``: default, the last update's)."""
+        self.close()
+        steps = self.total_timesteps if total_timesteps is None else int(total_timesteps)
+        write_failed(self.run_dir, error, time.time() - self.started, steps)
+        self.finished = True
+
+
+def start(
+    run_dir: Path,
+    spec: Mapping[str, Any],
+    versions: Mapping[str, str],
+    *,
+    monitor: bool = True,
+    evaluations: bool = False,
+) -> RunWriter:
+    """Open ``run_dir`` for a run of ``spec``: remove a stale ``result.json``, write ``spec.json``, open
+    ``updates.csv`` (and ``monitor.csv``, ``evaluations.csv`` as asked). See ``RunWriter``."""
+    return RunWriter(run_dir, spec, versions, monitor=monitor, evaluations=evaluations)
 
 
 # --- headline metrics ---------------------------------------------------------------------------

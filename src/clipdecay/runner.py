@@ -6,8 +6,8 @@
    cannot run is an error naming the field (the engine's ``check_spec``); a directory (``rundir.status``)
    that holds another spec is an error naming the fields; done runs are skipped; failed and
    incomplete ones are redone from scratch. Runs become *jobs*: one spec each, or, for an engine
-   with ``train_group`` (the JAX engine), one job per group of specs that differ only in seed and
-   schedule, trained as one program.
+   with ``train_group`` (the JAX engine), one job per group of specs that differ only in
+   ``engines.GROUP_VARYING_FIELDS`` (seed, schedule, clip_range), trained as one program.
 2. **Execute.** ``local``: one fresh worker process per job (forked from a fork server that has
    imported torch and SB3, never from a process that trained), at most ``workers`` at a time. A process per job isolates
    everything: a run that raises writes ``status: failed`` with its traceback; a process that dies
@@ -35,7 +35,6 @@ import signal
 import tempfile
 import threading
 import time
-import traceback
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -184,15 +183,7 @@ def train_job(
     except Exception as err:
         for run_dir in job.run_dirs:
             if rundir.read_result(run_dir) is None:
-                rundir.write_result(
-                    run_dir,
-                    {
-                        "status": "failed",
-                        "error": f"{type(err).__name__}: {err}\n{traceback.format_exc()}",
-                        "wall_seconds": time.time() - started,
-                        "total_timesteps": 0,
-                    },
-                )
+                rundir.write_failed(run_dir, err, wall_seconds=time.time() - started)
 
 
 def import_gym_packages(modules: Sequence[str]) -> None:
@@ -266,8 +257,8 @@ class GridProgress:
             if result.get("status") == "done":
                 summary.done.append(run_dir)
                 line = (
-                    f"done    {label}: last100 {_fmt(result.get('last100'))}, mean_all "
-                    f"{_fmt(result.get('mean_all'))}, {result.get('wall_seconds', 0):.0f}s"
+                    f"done    {label}: last100 {format_metric(result.get('last100'))}, mean_all "
+                    f"{format_metric(result.get('mean_all'))}, {result.get('wall_seconds', 0):.0f}s"
                 )
             else:
                 self.failures += 1
@@ -288,21 +279,11 @@ class GridProgress:
 
 def _logged_steps(job: Job) -> int:
     """Env steps a running job has logged: the last ``updates.csv`` row's timestep, per member."""
-    path = job.run_dirs[0] / rundir.UPDATES_FILE
-    try:
-        lines = path.read_text().splitlines()
-    except OSError:
-        return 0
-    if len(lines) < 2:
-        return 0
-    column = rundir.UPDATE_COLUMNS.index("timestep")
-    try:
-        return int(lines[-1].split(",")[column]) * len(job.specs)
-    except (IndexError, ValueError):  # a row being written
-        return 0
+    return rundir.logged_timestep(job.run_dirs[0]) * len(job.specs)
 
 
-def _fmt(value: float | None) -> str:
+def format_metric(value: float | None) -> str:
+    """A headline metric of ``result.json`` as the command line prints it (``n/a`` when absent)."""
     return "n/a" if value is None else f"{value:.2f}"
 
 
@@ -394,16 +375,8 @@ def _record_dead_worker(job: Job, exitcode: int | None) -> None:
     for run_dir in job.run_dirs:
         if rundir.read_result(run_dir) is None:
             how = f"killed by signal {signal.Signals(-exitcode).name}" if exitcode and exitcode < 0 else None
-            rundir.write_result(
-                run_dir,
-                {
-                    "status": "failed",
-                    "error": f"WorkerDied: the worker process ended ({how or f'exit code {exitcode}'}) "
-                    "before the run finished",
-                    "wall_seconds": None,
-                    "total_timesteps": 0,
-                },
-            )
+            ended = how or f"exit code {exitcode}"
+            rundir.write_failed(run_dir, f"WorkerDied: the worker process ended ({ended}) before the run finished")
 
 
 def _stop_workers(processes: Sequence[Any], grace_seconds: float = 10.0) -> None:
@@ -540,15 +513,7 @@ def _run_ray(
                             write_returned_files(run_dir, files)
                     except ray.exceptions.RayError as err:  # the worker or node died, retries used up
                         for run_dir in job.run_dirs:
-                            rundir.write_result(
-                                run_dir,
-                                {
-                                    "status": "failed",
-                                    "error": f"{type(err).__name__}: {str(err).splitlines()[0]}",
-                                    "wall_seconds": None,
-                                    "total_timesteps": 0,
-                                },
-                            )
+                            rundir.write_failed(run_dir, f"{type(err).__name__}: {str(err).splitlines()[0]}")
                     progress.finished(job, summary)
                 reported = ray.get(board.steps.remote())
                 progress.running(sum(reported.get(index, 0) for index, _ in pending.values()))

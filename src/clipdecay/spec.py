@@ -32,10 +32,10 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from clipdecay.engines import ENGINE_MODULES
 from clipdecay.schedules import Schedule, ScheduleError, schedule_from_config
 
-ENGINES = tuple(ENGINE_MODULES)
+ENGINES: tuple[str, ...] = ("sb3", "jax")
+"""The training engines a spec may name; ``clipdecay.engines`` maps each to its module."""
 GRID_FIELDS = ("suite", "engine", "env_id", "schedule", "seed")
 
 
@@ -101,7 +101,7 @@ class RunSpec(BaseModel):
     @field_validator("env_id")
     @classmethod
     def _known_env(cls, value: str) -> str:
-        from clipdecay.envs import check_env_id
+        from clipdecay.registry import check_env_id  # here, not at the top: `import clipdecay` loads no gymnasium
 
         check_env_id(value)
         return value

@@ -4,23 +4,23 @@ Every engine has ``check_spec(spec)``: a ``ValueError`` naming the field when it
 as it says, raised before anything is created (the CLI and the runner call it first).
 
 An engine may also offer ``train_group(specs, run_dirs, progress=None)``: a group of specs that differ
-only in seed and schedule, trained as one program, one run directory per member. The runner uses it
-when it exists (``get_train_group``) and otherwise calls ``train`` once per spec.
+only in ``GROUP_VARYING_FIELDS`` (seed, schedule and its clip_range), trained as one program, one run
+directory per member. The runner uses it when it exists (``get_train_group``) and otherwise calls
+``train`` once per spec.
 """
 
 from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:
-    from clipdecay.spec import RunSpec
+from clipdecay.spec import ENGINES, RunSpec
 
 GROUP_VARYING_FIELDS = ("seed", "schedule", "clip_range")
 """The only fields in which the members of one ``train_group`` call may differ."""
 
-ENGINE_MODULES = {"sb3": "clipdecay.engines.sb3", "jax": "clipdecay.engines.jax"}
+ENGINE_MODULES = {name: f"clipdecay.engines.{name}" for name in ENGINES}
 
 
 def _engine_module(engine: str) -> Any:
@@ -43,6 +43,12 @@ def tensorboard_name(spec: RunSpec) -> str:
     """The TensorBoard run of ``spec``: SB3 writes ``<tensorboard_log>/<this>_<n>/`` (n = 1, 2, ... per
     rerun), the same for every engine, so one TensorBoard shows the engines' runs side by side."""
     return f"{spec.suite}_{spec.engine}_{spec.env_id}_{spec.schedule}_seed{spec.seed}"
+
+
+def eval_every(spec: RunSpec) -> int:
+    """Vector-env steps between periodic evaluations, 0 for none: rl-zoo3's ``EvalCallback`` counts
+    ``env.step`` calls (vector steps), so it evaluates every ``eval_freq // n_envs`` of them."""
+    return max(spec.eval_freq // spec.n_envs, 1) if spec.eval_freq > 0 else 0
 
 
 def get_train_group(engine: str) -> Callable[..., Any] | None:

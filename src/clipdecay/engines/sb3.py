@@ -15,21 +15,21 @@ is added through callbacks, so the algorithm is SB3's own, untouched:
 
 from __future__ import annotations
 
+import functools
 import time
-import traceback
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.utils import safe_mean
 
 from clipdecay import rundir
-from clipdecay.engines import tensorboard_name
-from clipdecay.envs import check_spaces, make_vec_env
+from clipdecay.engines import eval_every, tensorboard_name
+from clipdecay.engines.vec_env import make_vec_env
+from clipdecay.registry import check_spaces
 from clipdecay.spec import RunSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
@@ -48,7 +48,7 @@ def check_spec(spec: RunSpec) -> None:
     """Raise ``ValueError`` naming the field when SB3's PPO cannot run ``spec`` (gSDE on discrete actions)."""
     if spec.engine != "sb3":
         raise ValueError(f"engine: the sb3 engine trains specs with engine 'sb3', got {spec.engine!r}")
-    check_spaces(spec)
+    check_spaces(spec.env_id, spec.use_sde)
 
 
 def build_model(spec: RunSpec, env: Any, tensorboard_log: str | None = None) -> PPO:
@@ -99,22 +99,20 @@ class UpdateLog(BaseCallback):
     SB3 records ``train/*`` values in ``train()``; the next rollout starts (or training ends) before
     the logger is dumped, so those values are read there.
 
-    :param path: the ``updates.csv`` to write.
+    :param writer: the run directory's writer (``rundir.start``).
     :param progress: called with each row (plus ``total_timesteps`` and ``last100``), or None.
     """
 
-    def __init__(self, path: Path, total_timesteps: int, progress: ProgressFn | None = None):
+    def __init__(self, writer: rundir.RunWriter, total_timesteps: int, progress: ProgressFn | None = None):
         super().__init__()
-        self.path = path
+        self.writer = writer
         self.total_timesteps = total_timesteps
         self.progress = progress
         self.updates_logged = 0
         self._seen_gradient_steps = 0
-        self._log: rundir.CsvLog | None = None
         self._start_time = 0.0
 
     def _on_training_start(self) -> None:
-        self._log = rundir.CsvLog(self.path, rundir.UPDATE_COLUMNS)
         self._start_time = time.time()
 
     def _on_rollout_start(self) -> None:
@@ -125,8 +123,6 @@ class UpdateLog(BaseCallback):
 
     def _on_training_end(self) -> None:
         self._log_update_if_new()
-        assert self._log is not None
-        self._log.close()
 
     def _log_update_if_new(self) -> None:
         if self.model._n_updates == self._seen_gradient_steps:  # no train() since the last row
@@ -149,8 +145,7 @@ class UpdateLog(BaseCallback):
             "explained_variance": values["train/explained_variance"],
             "fps": int(self.model.num_timesteps / elapsed),
         }
-        assert self._log is not None
-        self._log.write(row)
+        self.writer.write_update(row)
         if self.progress is not None:
             episodes = [info["r"] for info in self.model.ep_info_buffer]
             last100 = float(safe_mean(episodes)) if episodes else None
@@ -161,37 +156,30 @@ class EvaluationLog(EvalCallback):
     """rl-zoo3's periodic evaluation, also written to ``evaluations.csv`` (one row per episode).
 
     :param eval_env: the evaluation env (``make_vec_env(spec, for_evaluation=True)``).
-    :param run_dir: where ``evaluations.csv`` and ``evaluations.npz`` go.
-    :param every_timesteps: env steps between evaluations (the zoo's ``eval_freq``; SB3 counts
-        callback calls, so it is divided by the number of envs, as the zoo does).
+    :param writer: the run directory's writer; ``evaluations.npz`` goes into its directory too.
+    :param every_calls: vector-env steps between evaluations (``engines.eval_every(spec)``).
     :param episodes: episodes per evaluation.
-    :param n_envs: the training env's number of envs.
     """
 
-    def __init__(self, eval_env: Any, run_dir: Path, every_timesteps: int, episodes: int, n_envs: int):
+    def __init__(self, eval_env: Any, writer: rundir.RunWriter, every_calls: int, episodes: int):
         super().__init__(
             eval_env,
             n_eval_episodes=episodes,
-            eval_freq=max(every_timesteps // n_envs, 1),
-            log_path=str(run_dir),
+            eval_freq=every_calls,
+            log_path=str(writer.run_dir),
             deterministic=True,
             verbose=0,
             warn=False,
         )
-        self._rows = rundir.CsvLog(Path(run_dir) / rundir.EVALUATIONS_FILE, rundir.EVALUATION_COLUMNS)
+        self.writer = writer
 
     def _on_step(self) -> bool:
         evaluations_before = len(self.evaluations_timesteps)
         keep_going = super()._on_step()
         if len(self.evaluations_timesteps) > evaluations_before:
             timestep = self.evaluations_timesteps[-1]
-            returns, lengths = self.evaluations_results[-1], self.evaluations_length[-1]
-            for episode, (ret, length) in enumerate(zip(returns, lengths, strict=True)):
-                self._rows.write({"timestep": timestep, "episode": episode, "return": ret, "length": length})
+            self.writer.write_evaluation(timestep, self.evaluations_results[-1], self.evaluations_length[-1])
         return keep_going
-
-    def _on_training_end(self) -> None:
-        self._rows.close()
 
 
 def train(
@@ -213,48 +201,23 @@ def train(
         ``<tensorboard_log>/<engines.tensorboard_name(spec)>_<n>/``.
     """
     check_spec(spec)
-    run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / rundir.RESULT_FILE).unlink(missing_ok=True)  # a stale result must not mark this run complete
-    rundir.write_spec(run_dir, spec.to_json(), library_versions())
-    started = time.time()
+    writer = rundir.start(run_dir, spec.to_json(), library_versions(), monitor=False, evaluations=spec.eval_freq > 0)
     torch.set_num_threads(spec.torch_threads)
     model = None
     try:
-        env = make_vec_env(spec, monitor_path=run_dir / rundir.MONITOR_FILE)
+        env = make_vec_env(spec, monitor_path=writer.run_dir / rundir.MONITOR_FILE)
         model = build_model(spec, env, str(tensorboard_log) if tensorboard_log is not None else None)
-        callbacks: list[BaseCallback] = [UpdateLog(run_dir / rundir.UPDATES_FILE, spec.total_timesteps, progress)]
+        callbacks: list[BaseCallback] = [UpdateLog(writer, spec.total_timesteps, progress)]
         if spec.eval_freq > 0:
             eval_env = make_vec_env(spec, for_evaluation=True)
-            callbacks.append(EvaluationLog(eval_env, run_dir, spec.eval_freq, spec.eval_episodes, spec.n_envs))
+            callbacks.append(EvaluationLog(eval_env, writer, eval_every(spec), spec.eval_episodes))
         model.learn(
             total_timesteps=spec.total_timesteps,
             callback=callbacks,
             tb_log_name=tensorboard_name(spec),
         )
         env.close()
-        returns = rundir.read_monitor(run_dir)["r"].to_numpy()
-        if not np.all(np.isfinite(returns)):
-            raise FloatingPointError(f"{int(np.sum(~np.isfinite(returns)))} episode return(s) are not finite")
-        save_model(model, run_dir)
-        rundir.write_result(
-            run_dir,
-            {
-                "status": "done",
-                "error": None,
-                "wall_seconds": time.time() - started,
-                "total_timesteps": int(model.num_timesteps),
-                **rundir.headline_metrics(returns),
-            },
-        )
+        writer.write_done(int(model.num_timesteps), functools.partial(save_model, model))
     except Exception as err:  # a KeyboardInterrupt leaves the run incomplete, to be redone
-        rundir.write_result(
-            run_dir,
-            {
-                "status": "failed",
-                "error": f"{type(err).__name__}: {err}\n{traceback.format_exc()}",
-                "wall_seconds": time.time() - started,
-                "total_timesteps": int(model.num_timesteps) if model is not None else 0,
-            },
-        )
+        writer.write_failed(err, int(model.num_timesteps) if model is not None else 0)
         raise

@@ -19,7 +19,7 @@ SB3's ``DummyVecEnv``:
 CartPole-v1, Acrobot-v1 and Pendulum-v1 use gymnax's dynamics (``step_env`` and ``reset_env``; not
 gymnax's own ``step``, whose auto-reset hides the final observation in ``info`` and whose
 ``truncated`` is also set on a step that terminates). Pendulum-v0 is written here after
-``clipdecay.envs.PendulumV0Env`` (gym < 0.21's integration order) on gymnax's pendulum state and reset.
+``clipdecay.registry.PendulumV0Env`` (gym < 0.21's integration order) on gymnax's pendulum state and reset.
 
 Checked against Gymnasium 1.3.0 (``gymnasium/envs/classic_control/{cartpole,acrobot,pendulum}.py``) and
 gymnax 1.0.1 (``gymnax/environments/classic_control/*.py``); what differs and what is done about it:
@@ -28,7 +28,7 @@ gymnax 1.0.1 (``gymnax/environments/classic_control/*.py``); what differs and wh
    max_steps_in_episode``) agrees with ``TimeLimit``, but gymnax reports ``truncated`` on a step that
    also terminated. Here ``truncated = time >= max_episode_steps and not terminated`` (SB3's flag), and
    the limits are Gymnasium's registered ones (CartPole-v1 500, Acrobot-v1 500, Pendulum-v1 200;
-   Pendulum-v0 200 as ``clipdecay.envs`` registers it), not gymnax's params.
+   Pendulum-v0 200 as ``clipdecay.registry`` registers it), not gymnax's params.
 2. CartPole reward: gymnax pays ``1 - prev_terminal`` (0 for a step taken *from* a terminal state);
    Gymnasium pays 1 on every step including the terminating one (and 0 after it, with a warning). The
    auto-reset here never steps a terminal state, so the reward is 1 on every step, as in Gymnasium.
@@ -43,9 +43,9 @@ gymnax 1.0.1 (``gymnax/environments/classic_control/*.py``); what differs and wh
    drifts apart over many steps (fast in chaotic Acrobot), which changes no distribution.
 6. Pendulum-v1: gymnax's step is Gymnasium's v1 (clip the speed, then integrate the angle), same
    reward, g = 10, reset uniform in theta [-pi, pi], theta_dot [-1, 1]: no difference. Pendulum-v0
-   integrates the angle with the unclipped speed and then clips it (``clipdecay.envs.PendulumV0Env``;
+   integrates the angle with the unclipped speed and then clips it (``clipdecay.registry.PendulumV0Env``;
    gym 0.17 wrote the gravity term as ``-3 * g / (2 * l) * np.sin(th + np.pi)``, equal to
-   ``sin(th)`` up to rounding; we follow ``clipdecay.envs``, which writes ``sin(th)``).
+   ``sin(th)`` up to rounding; we follow ``clipdecay.registry``, which writes ``sin(th)``).
 7. Observations: gymnax returns float32 arrays built from float32 state, as Gymnasium's float32
    observation spaces say; every observation is cast to float32 here in any case. The env state's
    leaves are made strongly typed (int32 ``time``, float32 others) so that ``reset``'s state and
@@ -69,7 +69,7 @@ from gymnax.environments.classic_control.pendulum import angle_normalize
 JAX_ENV_IDS: tuple[str, ...] = ("CartPole-v1", "Acrobot-v1", "Pendulum-v1", "Pendulum-v0")
 
 # Gymnasium's registered time limits (gymnasium/envs/__init__.py: CartPole-v1 and Acrobot-v1 500,
-# Pendulum-v1 200) and clipdecay.envs's Pendulum-v0 (200, gym < 0.21's). Not gymnax's params: the
+# Pendulum-v1 200) and clipdecay.registry's Pendulum-v0 (200, gym < 0.21's). Not gymnax's params: the
 # limit is the Gymnasium registration's, whatever gymnax's default is.
 MAX_EPISODE_STEPS: dict[str, int] = {"CartPole-v1": 500, "Acrobot-v1": 500, "Pendulum-v1": 200, "Pendulum-v0": 200}
 
@@ -193,7 +193,7 @@ def _strongly_typed(state: Any) -> Any:
 def _pendulum_v0_step_env(
     key: jax.Array, state: PendulumState, action: jax.Array, params: PendulumParams
 ) -> tuple[jax.Array, PendulumState, jax.Array, jax.Array, dict[str, Any]]:
-    """gym < 0.21's Pendulum-v0 step in gymnax's ``step_env`` form, after ``clipdecay.envs.PendulumV0Env``.
+    """gym < 0.21's Pendulum-v0 step in gymnax's ``step_env`` form, after ``clipdecay.registry.PendulumV0Env``.
 
     The cost uses the state before the step; the angle moves with the new, *unclipped* angular
     velocity, which is clipped to ``max_speed`` afterwards (Pendulum-v1 clips first). Never terminates.

@@ -1,11 +1,11 @@
-"""The run directory of one jax-engine run, written as training goes (docs/design.md, "The run directory").
+"""One jax-engine run's files: the run directory through ``rundir``, plus what SB3 would also have.
 
-``RunFiles`` owns a run's files from ``spec.json`` to ``result.json``: the compiled path and the
-host-stepped path both hand it episodes, updates and evaluation episodes, and it writes them in
-the sb3 engine's formats (``monitor.csv`` through SB3's own ``ResultsWriter``, so
-``stable_baselines3.common.monitor.load_results`` and ``rundir.read_monitor`` read it).
+``RunFiles`` hands a run's episodes, updates (from ``ppo.UpdateInfo``) and evaluations to the run
+directory's ``rundir.RunWriter`` (``spec.json`` to ``result.json``), and keeps what an sb3 run keeps
+beside them: SB3's last-100-episode buffer (``last100``, for the progress bar) and SB3's TensorBoard
+scalars.
 
-With ``tensorboard_log`` it also writes SB3's TensorBoard scalars through SB3's own logger
+With ``tensorboard_log`` it writes SB3's TensorBoard scalars through SB3's own logger
 (``configure_logger``: ``<tensorboard_log>/<engines.tensorboard_name(spec)>_<n>/``), in SB3's order
 (``OnPolicyAlgorithm.learn``): after each rollout, ``dump_logs`` writes ``rollout/ep_rew_mean``,
 ``rollout/ep_len_mean`` (the last 100 episodes) and ``time/fps`` together with the ``train/*`` values
@@ -17,14 +17,11 @@ update's values are never written, exactly as in an sb3 run.
 from __future__ import annotations
 
 import collections
-import time
-import traceback
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.monitor import ResultsWriter
 from stable_baselines3.common.utils import configure_logger
 
 from clipdecay import rundir
@@ -37,7 +34,7 @@ class RunFiles:
     """One run directory, opened for writing.
 
     :param spec: the run.
-    :param run_dir: its directory (created if missing; a stale ``result.json`` is removed first).
+    :param run_dir: its directory (``rundir.start``: created if missing, a stale ``result.json`` removed).
     :param versions: library versions for ``spec.json``.
     :param write_monitor: False when something else writes ``monitor.csv`` (the host path's VecMonitor).
     :param tensorboard_log: also write SB3's TensorBoard scalars under this directory (see above).
@@ -52,32 +49,28 @@ class RunFiles:
         tensorboard_log: str | Path | None = None,
     ):
         self.spec = spec
-        self.run_dir = Path(run_dir)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        (self.run_dir / rundir.RESULT_FILE).unlink(missing_ok=True)  # a stale result must not mark this run complete
-        rundir.write_spec(self.run_dir, spec.to_json(), versions)
-        self.started = time.time()
-        self.total_timesteps = 0
-        self.finished = False
+        self.writer = rundir.start(
+            run_dir, spec.to_json(), versions, monitor=write_monitor, evaluations=spec.eval_freq > 0
+        )
+        self.run_dir = self.writer.run_dir
         self.error: BaseException | None = None  # why the run failed, once it has
         # SB3's ep_info_buffer: (raw return, length) of the last 100 finished episodes
         self._last_episodes: collections.deque[tuple[float, int]] = collections.deque(maxlen=rundir.LAST_EPISODES)
-        self._monitor = None
-        if write_monitor:
-            self._monitor = ResultsWriter(
-                str(self.run_dir / rundir.MONITOR_FILE),
-                header={"t_start": self.started, "env_id": spec.env_id},
-                extra_keys=rundir.MONITOR_EXTRA_COLUMNS,
-            )
-        self._updates = rundir.CsvLog(self.run_dir / rundir.UPDATES_FILE, rundir.UPDATE_COLUMNS)
-        self._evaluations = None
-        if spec.eval_freq > 0:
-            self._evaluations = rundir.CsvLog(self.run_dir / rundir.EVALUATIONS_FILE, rundir.EVALUATION_COLUMNS)
         self._tensorboard = None
         if tensorboard_log is not None:
             self._tensorboard = configure_logger(
                 tensorboard_log=str(tensorboard_log), tb_log_name=tensorboard_name(spec)
             )
+
+    @property
+    def finished(self) -> bool:
+        """``result.json`` is written (done or failed)."""
+        return self.writer.finished
+
+    @property
+    def total_timesteps(self) -> int:
+        """Env steps of the last update written."""
+        return self.writer.total_timesteps
 
     @property
     def last100(self) -> float | None:
@@ -87,11 +80,7 @@ class RunFiles:
     def episode(self, ret: float, length: int, timestep: int, env: int) -> None:
         """A finished training episode (raw return), as VecMonitor writes it."""
         self._last_episodes.append((float(ret), int(length)))
-        if self._monitor is not None:
-            t = round(time.time() - self.started, 6)
-            self._monitor.write_row(
-                {"r": round(float(ret), 6), "l": int(length), "t": t, "timestep": timestep, "env": env}
-            )
+        self.writer.write_episode(ret, length, timestep, env)
 
     def episodes_seen(self, episodes: Sequence[tuple[float, int]]) -> None:
         """Episodes (return, length) written by someone else (VecMonitor), kept as ep_info_buffer keeps them."""
@@ -100,22 +89,9 @@ class RunFiles:
     def update(self, update: int, timestep: int, info: UpdateInfo, fps: int) -> dict[str, Any]:
         """Update number ``update``, done after ``timestep`` env steps: its ``updates.csv`` row (returned)
         from one member's ``ppo.UpdateInfo`` (host numpy values), and its TensorBoard scalars."""
-        row = {
-            "update": update,
-            "timestep": timestep,
-            "progress_remaining": float(info.progress_remaining),
-            "clip_range": float(info.clip_range),
-            "clip_fraction": float(info.clip_fraction),
-            "approx_kl": float(info.approx_kl),
-            "entropy": float(info.entropy),
-            "policy_loss": float(info.policy_loss),
-            "value_loss": float(info.value_loss),
-            "learning_rate": float(info.learning_rate),
-            "explained_variance": float(info.explained_variance),
-            "fps": fps,
-        }
-        self.total_timesteps = timestep
-        self._updates.write(row)
+        metrics = {name: float(getattr(info, name)) for name in rundir.UPDATE_METRICS}
+        row = {"update": update, "timestep": timestep, **metrics, "fps": fps}
+        self.writer.write_update(row)
         if self._tensorboard is not None:
             self._record_tensorboard(row, info)
         return row
@@ -143,54 +119,24 @@ class RunFiles:
 
     def evaluation(self, timestep: int, returns: Sequence[float], lengths: Sequence[int]) -> None:
         """One periodic evaluation: ``eval_episodes`` rows of ``evaluations.csv``."""
-        assert self._evaluations is not None, "evaluation() needs a spec with eval_freq > 0"
-        for episode, (ret, length) in enumerate(zip(returns, lengths, strict=True)):
-            self._evaluations.write(
-                {"timestep": timestep, "episode": episode, "return": float(ret), "length": int(length)}
-            )
+        self.writer.write_evaluation(timestep, returns, lengths)
 
-    def close(self) -> None:
-        if self._monitor is not None:
-            self._monitor.close()
-        self._updates.close()
-        if self._evaluations is not None:
-            self._evaluations.close()
+    def _close_tensorboard(self) -> None:
         if self._tensorboard is not None:
             self._tensorboard.close()  # the last update's train/* values go unwritten, as in SB3
+            self._tensorboard = None
 
     def done(self, save_policy: Callable[[Path], None]) -> None:
         """``result.json`` done with the headline metrics, once ``save_policy(run_dir)`` has written
         ``model.zip``; failed instead (and no model) if a return is not finite."""
-        self.close()
-        returns = rundir.read_monitor(self.run_dir)["r"].to_numpy()
-        if not np.all(np.isfinite(returns)):
-            self.failed(FloatingPointError(f"{int(np.sum(~np.isfinite(returns)))} episode return(s) are not finite"))
-            return
-        save_policy(self.run_dir)
-        rundir.write_result(
-            self.run_dir,
-            {
-                "status": "done",
-                "error": None,
-                "wall_seconds": time.time() - self.started,
-                "total_timesteps": self.total_timesteps,
-                **rundir.headline_metrics(returns),
-            },
-        )
-        self.finished = True
+        self._close_tensorboard()
+        try:
+            self.writer.write_done(self.total_timesteps, save_policy)
+        except FloatingPointError as err:
+            self.failed(err)
 
     def failed(self, err: BaseException) -> None:
         """``result.json`` failed, with the error and its traceback (when there is one)."""
-        self.close()
+        self._close_tensorboard()
         self.error = err
-        trace = "".join(traceback.format_exception(err)) if err.__traceback__ is not None else ""
-        rundir.write_result(
-            self.run_dir,
-            {
-                "status": "failed",
-                "error": f"{type(err).__name__}: {err}\n{trace}",
-                "wall_seconds": time.time() - self.started,
-                "total_timesteps": self.total_timesteps,
-            },
-        )
-        self.finished = True
+        self.writer.write_failed(err)

@@ -1,6 +1,6 @@
 """The host-stepped path: PPO of ``ppo.py`` on an environment that is not JAX (PyBullet, MuJoCo, ...).
 
-The environment is the sb3 engine's own vector env, ``clipdecay.envs.make_vec_env`` (DummyVecEnv,
+The environment is the sb3 engine's own vector env, ``clipdecay.engines.vec_env.make_vec_env`` (DummyVecEnv,
 TimeFeatureWrapper, VecMonitor writing ``monitor.csv``, VecNormalize, TimeoutsAsTerminal), stepped
 here in Python exactly as SB3's ``collect_rollouts`` steps it. What runs in JAX is compiled once:
 
@@ -20,28 +20,18 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import gymnasium as gym
 import jax
 import jax.numpy as jnp
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 
 from clipdecay import rundir
+from clipdecay.engines import eval_every
 from clipdecay.engines.jax import ppo
+from clipdecay.engines.jax.adapters import member_of, spaces_config
 from clipdecay.engines.jax.files import RunFiles
 from clipdecay.engines.jax.sb3_model import save_policy
-from clipdecay.envs import make_vec_env
-
-
-def spaces_config(spec: Any, env: VecEnv) -> ppo.Config:
-    """The ``ppo.Config`` of ``spec`` on ``env``'s spaces (a flat Box observation; Discrete or flat Box
-    actions, which ``check_spec`` has made sure of)."""
-    from clipdecay.engines.jax import config_from_spec
-
-    obs_space, action_space = env.observation_space, env.action_space
-    if isinstance(action_space, gym.spaces.Discrete):
-        return config_from_spec(spec, obs_space.shape[0], True, int(action_space.n), (), ())
-    return config_from_spec(spec, obs_space.shape[0], False, action_space.shape[0], action_space.low, action_space.high)
+from clipdecay.engines.vec_env import make_vec_env
 
 
 def evaluate(
@@ -102,14 +92,11 @@ def _compiled(config: ppo.Config, learner: ppo.Learner, member: ppo.Member) -> t
 
 def train_host(files: RunFiles, on_update: Callable[..., None] | None) -> None:
     """Train ``files.spec`` on its host-stepped vector env, writing ``files`` as training goes."""
-    from clipdecay.engines.jax import member_of
-
     spec = files.spec
     env = make_vec_env(spec, monitor_path=files.run_dir / rundir.MONITOR_FILE)
     config = spaces_config(spec, env)
     eval_env = make_vec_env(spec, for_evaluation=True) if spec.eval_freq > 0 else None
-    # EvalCallback counts env.step calls (vector steps): it evaluates every eval_freq // n_envs of them
-    eval_every = max(spec.eval_freq // spec.n_envs, 1) if spec.eval_freq > 0 else 0
+    evaluate_every = eval_every(spec)
 
     member = member_of(spec)
     key, init_key = jax.random.split(member.key)
@@ -145,7 +132,7 @@ def train_host(files: RunFiles, on_update: Callable[..., None] | None) -> None:
             num_timesteps += n_envs
             calls += 1
             files.episodes_seen([(info["episode"]["r"], info["episode"]["l"]) for info in infos if "episode" in info])
-            if eval_every and calls % eval_every == 0:
+            if evaluate_every and calls % evaluate_every == 0:
                 sync_envs_normalization(env, eval_env)
                 files.evaluation(num_timesteps, *evaluate(eval_env, predict, params, spec.eval_episodes))
             # collect_rollouts: bootstrap with V(terminal obs) where the time limit cut the episode

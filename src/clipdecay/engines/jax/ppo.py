@@ -82,11 +82,7 @@ class Config:
     bootstrap_timeouts: bool
 
     def __post_init__(self) -> None:
-        assert self.rollout_size % self.batch_size == 0, (
-            f"batch_size ({self.batch_size}) must divide n_steps * n_envs ({self.rollout_size}): SB3 would train on a "
-            "last, smaller minibatch, which a compiled program with static shapes does not; pick a divisor"
-        )
-        assert not (self.use_sde and self.discrete), "use_sde needs a Box action space (SB3 allows gSDE only there)"
+        check_minibatches(self.n_steps, self.n_envs, self.batch_size)
 
     @property
     def rollout_size(self) -> int:
@@ -95,6 +91,18 @@ class Config:
     def n_updates(self, total_timesteps: int) -> int:
         """SB3's ``learn`` loops while ``num_timesteps < total_timesteps``: ceil(T / rollout) updates."""
         return -(-total_timesteps // self.rollout_size)
+
+
+def check_minibatches(n_steps: int, n_envs: int, batch_size: int) -> None:
+    """Raise ``ValueError`` unless ``batch_size`` divides the rollout: SB3 would train on a last, smaller
+    minibatch, which a compiled program with static shapes does not (the jax engine's ``check_spec``
+    asks this too, before anything is created)."""
+    rollout = n_steps * n_envs
+    if rollout % batch_size:
+        raise ValueError(
+            f"{batch_size} does not divide n_steps * n_envs = {rollout}; the jax engine needs equal minibatches "
+            "(SB3 would train on a last, smaller one): pick a divisor"
+        )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -580,26 +588,63 @@ class UpdateOutput(NamedTuple):
     finite: jax.Array  # parameters finite after the update
 
 
+def make_evaluate(config: Config, env: Any, eval_episodes: int = 5) -> Callable[..., tuple[jax.Array, jax.Array]]:
+    """``evaluate(params, norm, key) -> (returns, lengths)`` of ``eval_episodes`` episodes on ``env``."""
+    predict = make_predict(config)
+
+    def evaluate(params: Any, norm: vecnorm.Normalizer | None, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """rl-zoo3's EvalCallback (``evaluate_policy``): ``eval_episodes`` deterministic episodes on one
+        env, observations normalized with the training statistics (frozen), raw rewards.
+        ``key`` is the evaluation's own stream: evaluation never draws from training's."""
+        reset_key, key = jax.random.split(key)
+        env_state, obs = env.reset(reset_key)
+
+        def cond(carry: tuple) -> jax.Array:
+            return carry[4] < eval_episodes
+
+        def body(carry: tuple) -> tuple:
+            env_state, obs, ep_return, ep_length, count, returns, lengths, key = carry
+            key, step_key = jax.random.split(key)
+            normalized = vecnorm.normalize_obs(norm, obs) if config.normalize_obs else obs
+            out = env.step(step_key, env_state, predict(params, normalized))
+            ep_return, ep_length = ep_return + out.reward, ep_length + 1
+            done = out.terminated | out.truncated
+            returns = jnp.where(done, returns.at[count].set(ep_return), returns)
+            lengths = jnp.where(done, lengths.at[count].set(ep_length), lengths)
+            return (
+                out.state,
+                out.obs,
+                jnp.where(done, 0.0, ep_return),
+                jnp.where(done, 0, ep_length),
+                count + done.astype(jnp.int32),
+                returns,
+                lengths,
+                key,
+            )
+
+        zeros = jnp.zeros(eval_episodes, jnp.float32)
+        carry = (env_state, obs, jnp.float32(0), jnp.int32(0), jnp.int32(0), zeros, zeros.astype(jnp.int32), key)
+        carry = jax.lax.while_loop(cond, body, carry)
+        return carry[5], carry[6]
+
+    return evaluate
+
+
 class Program(NamedTuple):
     """``make_train``'s functions (pure, jittable, vmappable over ``Member``)."""
 
     init: Callable[[Member], RunnerState]
     update: Callable[[RunnerState, Member], tuple[RunnerState, UpdateOutput]]
-    evaluate: Callable[[Any, Any, jax.Array], tuple[jax.Array, jax.Array]]
-    train: Callable[[Member, int], tuple[RunnerState, UpdateOutput]]
 
 
-def make_train(config: Config, env: Any, eval_episodes: int = 5) -> Program:
+def make_train(config: Config, env: Any) -> Program:
     """PPO on a JAX environment (``clipdecay.engines.jax.envs.JaxEnv``, single env with auto-reset).
 
-    ``train(member, n_updates)`` runs the updates as one ``lax.scan`` (PureJaxRL's shape; jit it with
-    ``static_argnums=1`` and ``n_updates = config.n_updates(total_timesteps)``).
-    The engine instead jits ``update`` and calls it from a thin Python loop, so that every update's
-    row and episodes reach the run files while training runs (docs/jax_engine.md says why).
+    The engine jits ``update`` and calls it from a thin Python loop, so that every update's row and
+    episodes reach the run files while training runs (docs/jax_engine.md says why).
     """
     act = make_act(config)
     value_fn = make_value(config)
-    predict = make_predict(config)
     learn = make_learn(config)
 
     def init(member: Member) -> RunnerState:
@@ -695,42 +740,4 @@ def make_train(config: Config, env: Any, eval_episodes: int = 5) -> Program:
         )
         return runner, UpdateOutput(info, episodes, normalizers, params_finite(learner.params))
 
-    def evaluate(params: Any, norm: vecnorm.Normalizer | None, key: jax.Array) -> tuple[jax.Array, jax.Array]:
-        """rl-zoo3's EvalCallback (``evaluate_policy``): ``eval_episodes`` deterministic episodes on one
-        env, observations normalized with the training statistics (frozen), raw rewards.
-        ``key`` is the evaluation's own stream: evaluation never draws from training's."""
-        reset_key, key = jax.random.split(key)
-        env_state, obs = env.reset(reset_key)
-
-        def cond(carry: tuple) -> jax.Array:
-            return carry[4] < eval_episodes
-
-        def body(carry: tuple) -> tuple:
-            env_state, obs, ep_return, ep_length, count, returns, lengths, key = carry
-            key, step_key = jax.random.split(key)
-            normalized = vecnorm.normalize_obs(norm, obs) if config.normalize_obs else obs
-            out = env.step(step_key, env_state, predict(params, normalized))
-            ep_return, ep_length = ep_return + out.reward, ep_length + 1
-            done = out.terminated | out.truncated
-            returns = jnp.where(done, returns.at[count].set(ep_return), returns)
-            lengths = jnp.where(done, lengths.at[count].set(ep_length), lengths)
-            return (
-                out.state,
-                out.obs,
-                jnp.where(done, 0.0, ep_return),
-                jnp.where(done, 0, ep_length),
-                count + done.astype(jnp.int32),
-                returns,
-                lengths,
-                key,
-            )
-
-        zeros = jnp.zeros(eval_episodes, jnp.float32)
-        carry = (env_state, obs, jnp.float32(0), jnp.int32(0), jnp.int32(0), zeros, zeros.astype(jnp.int32), key)
-        carry = jax.lax.while_loop(cond, body, carry)
-        return carry[5], carry[6]
-
-    def train(member: Member, n_updates: int) -> tuple[RunnerState, UpdateOutput]:
-        return jax.lax.scan(lambda runner, _: update(runner, member), init(member), None, n_updates)
-
-    return Program(init=init, update=update, evaluate=evaluate, train=train)
+    return Program(init=init, update=update)

@@ -29,7 +29,7 @@ from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 from clipdecay.engines.jax import normalize as vecnorm
 from clipdecay.engines.jax.ppo import Config
 from clipdecay.engines.sb3 import build_model, save_model
-from clipdecay.envs import make_vec_env
+from clipdecay.engines.vec_env import make_vec_env
 from clipdecay.spec import RunSpec
 
 
@@ -60,7 +60,7 @@ def save_policy(
     """Write ``params`` into ``run_dir`` as the sb3 engine writes its model: ``model.zip``, and
     ``vecnormalize.pkl`` (``env``'s VecNormalize statistics) when the spec normalizes.
 
-    :param env: a vector env of ``spec`` from ``clipdecay.envs.make_vec_env`` (its spaces shape the SB3
+    :param env: a vector env of ``spec`` from ``clipdecay.engines.vec_env.make_vec_env`` (its spaces shape the SB3
         policy): the host path's training env (``save_compiled_policy`` makes one for the compiled path).
     :param num_timesteps: env steps trained, stored as the model's ``num_timesteps``.
     """
