@@ -142,6 +142,18 @@ def test_excluded_runs_are_listed_with_their_reason(hand_made) -> None:
     assert "python 3.11, stable_baselines3 2.9.2" in page  # versions in the inventory
 
 
+def test_markdown_and_html_are_one_document(hand_made) -> None:
+    """table.md and report.html render the same list of sections: the same headings in the same order,
+    but for the per-run inventory tables that only the page holds."""
+    import re
+
+    _, written = hand_made
+    markdown = [line.lstrip("#").strip() for line in written["md"].read_text().splitlines() if line.startswith("#")]
+    page = re.findall(r"<h[123]>(.*?)</h[123]>", written["html"].read_text())
+    assert [heading for heading in page if heading not in ("Runs counted", "Metrics per run")] == markdown
+    assert {"Figures", "Run inventory", "Excluded runs"} <= set(markdown)
+
+
 def test_report_html_is_self_contained(hand_made) -> None:
     _, written = hand_made
     page = written["html"].read_text()
@@ -358,8 +370,8 @@ def test_cli_report_on_a_zoo_folder_matches_pandas_on_its_monitor_files(tmp_path
         assert runs.loc[run_id, "episodes"] == 300
     assert runs["schedule"].to_dict() == {1: "constant", 2: "constant", 3: "linear", 4: "linear"}
     assert set(runs["group"]) == {"zoo/rl-zoo3"}
-    page = (out / "report.html").read_text()
-    assert "no clip-fraction or clip-range curve" in page
+    for text in ((out / "report.html").read_text(), (out / "table.md").read_text()):
+        assert "no clip-fraction or clip-range curve" in text
     assert not (out / "figures" / "zoo_rl-zoo3_clipping.png").exists()
 
 

@@ -20,8 +20,10 @@ import pandas as pd
 from clipdecay.analysis.metrics import ALL_TRAINING, LAST_100, METRICS
 from clipdecay.analysis.stats import (
     AGGREGATE_REPS,
+    BASELINE,
     BOOTSTRAP_REPS,
     DEFAULT_SEED,
+    aggregate_estimates,
     compare_schedules,
     intervals_overlap,
 )
@@ -369,3 +371,35 @@ def improvement_claims(claims: Sequence[Claim] = PAPER_CLAIMS) -> list[Claim]:
     :param claims: the claims considered.
     """
     return [claim for claim in claims if claim.kind == "improves"]
+
+
+def improvement_estimates(
+    runs_table: pd.DataFrame,
+    claims: Sequence[Claim] = PAPER_CLAIMS,
+    *,
+    aggregate_reps: int = AGGREGATE_REPS,
+    seed: int = DEFAULT_SEED,
+) -> dict[tuple[str, str], pd.Series | None]:
+    """For each ``improves`` claim with a task in ``runs_table``, rliable's probability that a run of
+    each of its schedules beats one of constant over the last 100 episodes, on the claim's tasks: the
+    ``improvement`` argument of ``judge_claims``.
+
+    :param runs_table: one group's runs (``metrics.metrics_table`` rows).
+    :param claims: the claims considered (the paper's, by default).
+    :param aggregate_reps: resamples of rliable's stratified bootstrap.
+    :param seed: seed of the bootstrap.
+    :returns: the estimate's row (``stats.AGGREGATE_COLUMNS``) per (claim id, schedule); None where the
+        schedule has no runs.
+    """
+    improvement: dict[tuple[str, str], pd.Series | None] = {}
+    for claim in improvement_claims(claims):
+        claim_runs = runs_table[runs_table["env_id"].isin(claim.tasks)]
+        if claim_runs.empty:
+            continue
+        compared = [BASELINE, *[s for s in claim.schedules if s in set(claim_runs["schedule"])]]
+        estimates, _ = aggregate_estimates(claim_runs, "last100", compared, reps=aggregate_reps, seed=seed)
+        poi = estimates[estimates["statistic"] == "probability_of_improvement"]
+        for schedule in claim.schedules:
+            rows = poi[poi["schedule"] == schedule]
+            improvement[(claim.claim_id, schedule)] = rows.iloc[0] if len(rows) else None
+    return improvement

@@ -4,7 +4,10 @@
 one set of figures per group), compares groups when there are several, and writes:
 
 * ``md``:   ``table.md``  (every table, the verdicts, links to the figures, the exclusions)
-* ``html``: ``report.html`` (self-contained: figures embedded as base64 PNG, no server needed)
+* ``html``: ``report.html`` (the same document, figures embedded as base64 PNG so no server is needed,
+  and the per-run inventory tables)
+
+Both are rendered from one list of blocks (``_document``: headings, paragraphs, tables, figures).
 * ``csv``:  ``table1.csv``, ``verdicts.csv``, ``aggregates.csv``, ``normalization_bounds.csv``,
   ``runs.csv``, ``excluded.csv``; with several groups ``differences.csv``; with ``authors``
   ``authors_percentiles.csv``; with ``reference`` ``reference_check.csv``
@@ -22,20 +25,19 @@ from __future__ import annotations
 import base64
 import html
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
 
 from clipdecay.analysis import figures
-from clipdecay.analysis.claims import PAPER_CLAIMS, VERDICT_COLUMNS, improvement_claims, judge_claims
+from clipdecay.analysis.claims import PAPER_CLAIMS, VERDICT_COLUMNS, improvement_estimates, judge_claims
 from clipdecay.analysis.load import LoadedRuns, Run, load_runs
 from clipdecay.analysis.metrics import METRIC_NAMES, METRICS, metrics_table
 from clipdecay.analysis.stats import (
     AGGREGATE_COLUMNS,
     AGGREGATE_REPS,
-    BASELINE,
     BOOTSTRAP_REPS,
     BOUND_COLUMNS,
     CONFIDENCE,
@@ -179,17 +181,7 @@ def analyze_group(
         estimates, bounds = aggregate_estimates(runs_table, name, schedules, reps=aggregate_reps, seed=seed)
         aggregate_parts.append(estimates)
         bound_parts.append(bounds)
-    improvement: dict[tuple[str, str], pd.Series | None] = {}
-    for claim in improvement_claims(PAPER_CLAIMS):
-        claim_runs = runs_table[runs_table["env_id"].isin(claim.tasks)]
-        if claim_runs.empty:
-            continue
-        compared = [BASELINE, *[s for s in claim.schedules if s in set(claim_runs["schedule"])]]
-        estimates, _ = aggregate_estimates(claim_runs, "last100", compared, reps=aggregate_reps, seed=seed)
-        poi = estimates[estimates["statistic"] == "probability_of_improvement"]
-        for schedule in claim.schedules:
-            rows = poi[poi["schedule"] == schedule]
-            improvement[(claim.claim_id, schedule)] = rows.iloc[0] if len(rows) else None
+    improvement = improvement_estimates(runs_table, PAPER_CLAIMS, aggregate_reps=aggregate_reps, seed=seed)
     return GroupAnalysis(
         group=str(runs_table["group"].iloc[0]),
         runs=list(runs),
@@ -308,10 +300,11 @@ def build_report(
         if authors_loaded is not None:
             analysis.authors_figures = _write_authors_figures(analysis, authors_loaded.runs, figure_dir)
     written: dict[str, Path] = {"figures": figure_dir}
+    document = _document(contents)
     if "md" in chosen:
-        written["md"] = _write(out_dir / "table.md", _markdown(contents, out_dir))
+        written["md"] = _write(out_dir / "table.md", _markdown(document, out_dir))
     if "html" in chosen:
-        written["html"] = _write(out_dir / "report.html", _html(contents))
+        written["html"] = _write(out_dir / "report.html", _html(document))
     if "csv" in chosen:
         written.update(_write_csvs(out_dir, contents))
     if "tex" in chosen:
@@ -405,7 +398,7 @@ AUTHORS_CAPTION = (
 )
 
 
-# --- tables shared by Markdown and HTML ---------------------------------------------------------
+# --- the tables of the document ---------------------------------------------------------
 
 
 def _verdict_table(analysis: GroupAnalysis) -> pd.DataFrame:
@@ -600,6 +593,139 @@ def _no_updates(analysis: GroupAnalysis, root: Path) -> list[str]:
     return [_relative(run.path, root) for run in analysis.runs if run.updates is None]
 
 
+# --- the document: one list of blocks, rendered per format ----------------------------------------
+
+
+@dataclass(frozen=True)
+class Heading:
+    """A section heading (level 1 to 3); ``detail``: the heading of a ``detail`` table (see ``Table``)."""
+
+    text: str
+    level: int
+    detail: bool = False
+
+
+@dataclass(frozen=True)
+class Paragraph:
+    """A paragraph of plain text; ``note``: set off as a note (a box in HTML); ``code``: parts of the
+    text that are paths or file names, shown as code."""
+
+    text: str
+    note: bool = False
+    code: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Table:
+    """A table; ``detail``: a long per-run table that only ``report.html`` holds (``table.md`` is the
+    summary, README "The report")."""
+
+    frame: pd.DataFrame
+    detail: bool = False
+
+
+@dataclass(frozen=True)
+class Table1:
+    """Table 1 of one group (``table.table1_markdown`` / ``table1_html`` render its cells)."""
+
+    cells: pd.DataFrame
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A figure: ``name`` (the HTML alt text), its files (``png``, ``svg``) and its caption."""
+
+    name: str
+    paths: Mapping[str, Path]
+    caption: str
+
+
+Block = Heading | Paragraph | Table | Table1 | Figure
+
+
+def _document(contents: ReportContents) -> list[Block]:
+    """The report as one list of blocks; ``_markdown`` and ``_html`` render the same list."""
+    loaded = contents.loaded
+    blocks: list[Block] = [
+        Heading("clipdecay report", 1),
+        Paragraph(
+            f"Runs from {loaded.root}: {len(loaded.runs)} counted in {len(contents.analyses)} group(s), "
+            f"{len(loaded.excluded)} excluded (listed under Excluded runs).",
+            code=(str(loaded.root),),
+        ),
+        Paragraph(READINGS_NOTE, note=True),
+        Paragraph(
+            f"Paper values: {PAPER_SOURCE}. Our cells: mean over seeds [{CONFIDENCE:.0%} percentile bootstrap "
+            "interval] n=seeds; bold: best per column, as in the paper."
+        ),
+    ]
+    for analysis in contents.analyses:
+        blocks += [Heading(analysis.group, 2), Heading("Table 1", 3), Table1(analysis.cells)]
+        blocks += [
+            Heading("The paper's claims", 3),
+            Paragraph(VERDICT_NOTE, note=True),
+            Table(_quote_table(analysis)),
+            Table(_verdict_table(analysis)),
+        ]
+        if not analysis.aggregates.empty:
+            blocks += [
+                Heading("Across tasks", 3),
+                Table(_aggregate_table(analysis)),
+                Paragraph("Normalization bounds (min and max over this group's runs of each task):"),
+                Table(analysis.bounds.round(2)),
+            ]
+        blocks.append(Heading("Figures", 3))
+        blocks += [Figure(name, paths, FIGURE_CAPTIONS[name]) for name, paths in analysis.figures.items()]
+        missing = _no_updates(analysis, loaded.root)
+        if missing:
+            blocks.append(
+                Paragraph(
+                    "No updates.csv, so no clip-fraction or clip-range curve, for: " + ", ".join(missing) + ".",
+                    code=tuple(missing),
+                )
+            )
+        if contents.authors is not None:
+            blocks += [
+                Heading("The authors' runs", 3),
+                Paragraph(_authors_note(contents.authors), note=True),
+                Table(_authors_table(analysis)),
+            ]
+            blocks += [
+                Figure(f"authors {task}", paths, AUTHORS_CAPTION.format(task=task))
+                for task, paths in analysis.authors_figures.items()
+            ]
+    if not contents.differences.empty:
+        blocks += [
+            Heading("Differences between groups", 2),
+            Paragraph(DIFFERENCE_NOTE),
+            Table(_difference_table(contents.differences)),
+        ]
+    if contents.reference_check is not None:
+        blocks += [
+            Heading("Check against the reference", 2),
+            Paragraph(REFERENCE_NOTE, note=True),
+            Paragraph(_reference_summary(contents.reference_check)),
+            Table(_reference_table(contents.reference_check)),
+        ]
+    runs_table = contents.runs_table
+    blocks += [
+        Heading("Run inventory", 2),
+        Heading("Time and budget", 3),
+        Table(_wall_summary(loaded)),
+        Heading("Versions", 3),
+        Table(_versions(loaded)),
+        Heading("Runs counted", 3, detail=True),
+        Table(_inventory(loaded, runs_table), detail=True),
+        Heading("Excluded runs", 3),
+        Table(_excluded(loaded)) if loaded.excluded else Paragraph("None."),
+    ]
+    if contents.authors is not None and contents.authors.excluded:
+        blocks += [Paragraph("Of the authors' runs:"), Table(_excluded(contents.authors))]
+    paths = [_relative(Path(p), loaded.root) for p in runs_table["path"]]
+    blocks += [Heading("Metrics per run", 3, detail=True), Table(runs_table.assign(path=paths).round(2), detail=True)]
+    return blocks
+
+
 # --- Markdown -------------------------------------------------------------------------------------
 
 
@@ -617,66 +743,30 @@ def markdown_table(frame: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _markdown_figure(paths: Mapping[str, Path], caption: str, out_dir: Path) -> str:
-    return f"![{caption}]({paths['png'].relative_to(out_dir).as_posix()})\n\n{caption}\n"
+def _with_code(text: str, code: Sequence[str], wrap: Callable[[str], str]) -> str:
+    """``text`` with each of ``code`` wrapped by ``wrap`` (``escape`` first applied to the rest by the caller)."""
+    for part in dict.fromkeys(code):
+        text = text.replace(part, wrap(part))
+    return text
 
 
-def _markdown(contents: ReportContents, out_dir: Path) -> str:
-    loaded = contents.loaded
-    parts = [
-        "# clipdecay report\n",
-        f"Runs from `{loaded.root}`: {len(loaded.runs)} counted, {len(loaded.excluded)} excluded.\n",
-        READINGS_NOTE + "\n",
-        f"Paper values: {PAPER_SOURCE}. Our cells: mean over seeds [95% percentile bootstrap interval] n=seeds; "
-        "bold: best per column.\n",
-    ]
-    for analysis in contents.analyses:
-        parts += [f"## {analysis.group}\n", "### Table 1\n", table1_markdown(analysis.cells)]
-        parts += [
-            "### The paper's claims\n",
-            markdown_table(_quote_table(analysis)),
-            VERDICT_NOTE + "\n",
-            markdown_table(_verdict_table(analysis)),
-        ]
-        if not analysis.aggregates.empty:
-            parts += [
-                "### Across tasks\n",
-                markdown_table(_aggregate_table(analysis)),
-                "Normalization bounds (min and max over this group's runs):\n",
-                markdown_table(analysis.bounds.round(2)),
-            ]
-        for name, paths in analysis.figures.items():
-            parts.append(_markdown_figure(paths, FIGURE_CAPTIONS[name], out_dir))
-        missing = _no_updates(analysis, loaded.root)
-        if missing:
-            parts.append(
-                "No updates.csv, so no clip-fraction figure, for: " + ", ".join(f"`{p}`" for p in missing) + "\n"
-            )
-        if contents.authors is not None:
-            parts += [
-                "### The authors' runs\n",
-                _authors_note(contents.authors) + "\n",
-                markdown_table(_authors_table(analysis)),
-            ]
-            for task, paths in analysis.authors_figures.items():
-                parts.append(_markdown_figure(paths, AUTHORS_CAPTION.format(task=task), out_dir))
-    if not contents.differences.empty:
-        parts += [
-            "## Differences between groups\n",
-            DIFFERENCE_NOTE + "\n",
-            markdown_table(_difference_table(contents.differences)),
-        ]
-    if contents.reference_check is not None:
-        parts += [
-            "## Check against the reference\n",
-            REFERENCE_NOTE + "\n",
-            _reference_summary(contents.reference_check) + "\n",
-            markdown_table(_reference_table(contents.reference_check)),
-        ]
-    parts += ["## Runs\n", markdown_table(_wall_summary(loaded)), markdown_table(_versions(loaded))]
-    parts += ["## Excluded runs\n", markdown_table(_excluded(loaded)) if loaded.excluded else "None.\n"]
-    if contents.authors is not None and contents.authors.excluded:
-        parts += ["Of the authors' runs:\n", markdown_table(_excluded(contents.authors))]
+def _markdown(blocks: Sequence[Block], out_dir: Path) -> str:
+    """``table.md``: every block but the ``detail`` ones; figures as links to ``figures/``."""
+    parts = []
+    for block in blocks:
+        if isinstance(block, (Heading, Table)) and block.detail:
+            continue
+        if isinstance(block, Heading):
+            parts.append(f"{'#' * block.level} {block.text}\n")
+        elif isinstance(block, Paragraph):
+            parts.append(_with_code(block.text, block.code, lambda part: f"`{part}`") + "\n")
+        elif isinstance(block, Table1):
+            parts.append(table1_markdown(block.cells))
+        elif isinstance(block, Table):
+            parts.append(markdown_table(block.frame))
+        else:
+            link = block.paths["png"].relative_to(out_dir).as_posix()
+            parts.append(f"![{block.caption}]({link})\n\n{block.caption}\n")
     return "\n".join(parts)
 
 
@@ -697,10 +787,6 @@ figcaption { font-size: 0.9em; color: #444; }
 """
 
 
-def _html_frame(frame: pd.DataFrame) -> str:
-    return _scrolling(frame.to_html(index=False, escape=True, na_rep="", border=0, classes="data"))
-
-
 def _scrolling(table: str) -> str:
     """A table in a box as wide as the page that scrolls sideways when the table is wider."""
     return f'<div class="table-scroll">{table}</div>'
@@ -710,88 +796,28 @@ def _image(path: Path) -> str:
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
 
 
-def _html_figure(name: str, paths: Mapping[str, Path], caption: str) -> str:
-    return (
-        f'<figure><img alt="{html.escape(name)}" src="{_image(paths["png"])}">'
-        f"<figcaption>{html.escape(caption)}</figcaption></figure>"
-    )
+def _html(blocks: Sequence[Block]) -> str:
+    """``report.html``: every block, figures embedded, so the page is self-contained."""
 
+    def esc(text: str) -> str:  # element text: <, > and & escaped; quotes stay as they are
+        return html.escape(text, quote=False)
 
-def _html(contents: ReportContents) -> str:
-    esc = html.escape
-    loaded = contents.loaded
-    body = [
-        "<h1>clipdecay report</h1>",
-        f"<p>Runs from <code>{esc(str(loaded.root))}</code>: {len(loaded.runs)} counted in "
-        f"{len(contents.analyses)} group(s), {len(loaded.excluded)} excluded (listed in the inventory).</p>",
-        f'<p class="note">{esc(READINGS_NOTE)}</p>',
-        f"<p>Paper values: {esc(PAPER_SOURCE)}. Our cells: mean over seeds [{CONFIDENCE:.0%} percentile bootstrap "
-        "interval] n=seeds; bold: best per column, as in the paper.</p>",
-    ]
-    for analysis in contents.analyses:
-        body += [f"<h2>{esc(analysis.group)}</h2>", "<h3>Table 1</h3>", _scrolling(table1_html(analysis.cells))]
-        body += [
-            "<h3>The paper's claims</h3>",
-            f'<p class="note">{esc(VERDICT_NOTE)}</p>',
-            _html_frame(_quote_table(analysis)),
-            _html_frame(_verdict_table(analysis)),
-        ]
-        if not analysis.aggregates.empty:
-            body += [
-                "<h3>Across tasks</h3>",
-                _html_frame(_aggregate_table(analysis)),
-                "<p>Normalization bounds (min and max over this group's runs of each task):</p>",
-                _html_frame(analysis.bounds.round(2)),
-            ]
-        body.append("<h3>Figures</h3>")
-        for name, paths in analysis.figures.items():
-            body.append(_html_figure(name, paths, FIGURE_CAPTIONS[name]))
-        missing = _no_updates(analysis, loaded.root)
-        if missing:
+    body = []
+    for block in blocks:
+        if isinstance(block, Heading):
+            body.append(f"<h{block.level}>{esc(block.text)}</h{block.level}>")
+        elif isinstance(block, Paragraph):
+            text = _with_code(esc(block.text), [esc(part) for part in block.code], lambda part: f"<code>{part}</code>")
+            body.append(f'<p class="note">{text}</p>' if block.note else f"<p>{text}</p>")
+        elif isinstance(block, Table1):
+            body.append(_scrolling(table1_html(block.cells)))
+        elif isinstance(block, Table):
+            body.append(_scrolling(block.frame.to_html(index=False, escape=True, na_rep="", border=0, classes="data")))
+        else:
             body.append(
-                "<p>No updates.csv, so no clip-fraction or clip-range curve, for: "
-                + ", ".join(f"<code>{esc(p)}</code>" for p in missing)
-                + ".</p>"
+                f'<figure><img alt="{html.escape(block.name)}" src="{_image(block.paths["png"])}">'
+                f"<figcaption>{esc(block.caption)}</figcaption></figure>"
             )
-        if contents.authors is not None:
-            body += [
-                "<h3>The authors' runs</h3>",
-                f'<p class="note">{esc(_authors_note(contents.authors))}</p>',
-                _html_frame(_authors_table(analysis)),
-            ]
-            for task, paths in analysis.authors_figures.items():
-                body.append(_html_figure(f"authors {task}", paths, AUTHORS_CAPTION.format(task=task)))
-    if not contents.differences.empty:
-        body += [
-            "<h2>Differences between groups</h2>",
-            f"<p>{esc(DIFFERENCE_NOTE)}</p>",
-            _html_frame(_difference_table(contents.differences)),
-        ]
-    if contents.reference_check is not None:
-        body += [
-            "<h2>Check against the reference</h2>",
-            f'<p class="note">{esc(REFERENCE_NOTE)}</p>',
-            f"<p>{esc(_reference_summary(contents.reference_check))}</p>",
-            _html_frame(_reference_table(contents.reference_check)),
-        ]
-    body += [
-        "<h2>Run inventory</h2>",
-        "<h3>Time and budget</h3>",
-        _html_frame(_wall_summary(loaded)),
-        "<h3>Versions</h3>",
-        _html_frame(_versions(loaded)),
-        "<h3>Runs counted</h3>",
-        _html_frame(_inventory(loaded, contents.runs_table)),
-        "<h3>Excluded runs</h3>",
-        _html_frame(_excluded(loaded)) if loaded.excluded else "<p>None.</p>",
-    ]
-    if contents.authors is not None and contents.authors.excluded:
-        body += ["<p>Of the authors' runs:</p>", _html_frame(_excluded(contents.authors))]
-    runs_table = contents.runs_table
-    body += [
-        "<h3>Metrics per run</h3>",
-        _html_frame(runs_table.assign(path=[_relative(Path(p), loaded.root) for p in runs_table["path"]]).round(2)),
-    ]
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>clipdecay report</title>'
         f"<style>{_STYLE}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n"
