@@ -255,6 +255,7 @@ def check_run_dir(directory, spec) -> pd.DataFrame:
 
 
 @pytest.mark.parametrize("env_id", list(SMOKE))
+@pytest.mark.slow
 def test_smoke_writes_a_complete_run_directory(tmp_path, env_id) -> None:
     spec = jax_spec(env_id, "exponential", **SMOKE[env_id])
     directory = spec.run_dir(tmp_path)
@@ -266,6 +267,7 @@ def test_smoke_writes_a_complete_run_directory(tmp_path, env_id) -> None:
         assert (monitor["l"] == 200).all()
 
 
+@pytest.mark.slow
 def test_same_seed_same_numbers_other_seed_other_numbers(tmp_path) -> None:
     spec = jax_spec("CartPole-v1", seed=3, **CARTPOLE)
     train(spec, tmp_path / "a")
@@ -291,6 +293,7 @@ def test_evaluation_never_changes_training(tmp_path) -> None:
     assert rundir.read_evaluations(tmp_path / "plain") is None
 
 
+@pytest.mark.slow
 def test_group_members_equal_single_runs(tmp_path) -> None:
     specs = [
         jax_spec("CartPole-v1", schedule, seed, **CARTPOLE) for schedule in ("linear", "constant") for seed in (0, 1)
@@ -351,6 +354,7 @@ def test_cartpole_learns(tmp_path) -> None:
     assert rundir.read_result(tmp_path)["last100"] > 150
 
 
+@pytest.mark.slow
 def test_an_error_that_stops_a_group_fails_every_member(tmp_path) -> None:
     specs = [jax_spec("CartPole-v1", "linear", seed, **CARTPOLE) for seed in (0, 1)]
 
@@ -367,6 +371,7 @@ def test_an_error_that_stops_a_group_fails_every_member(tmp_path) -> None:
 
 
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "Acrobot-v1", "Pendulum-v0"])
+@pytest.mark.slow
 def test_no_compiled_program_runs_a_batched_lapack_kernel(env_id) -> None:
     """The deadlock of docs/jax_engine.md ("The hang"), kept out by construction.
 
@@ -421,6 +426,7 @@ def engine_config(spec) -> ppo.Config:
 
 
 @pytest.mark.parametrize("env_id", list(POLICIES))
+@pytest.mark.slow
 def test_the_sb3_model_is_the_jax_policy(tmp_path, env_id) -> None:
     """Weights, biases, heads and log_std moved off their initial values (so that each one matters)
     go through the engine's export; SB3's PPO.load then gives the jax policy's deterministic actions,
@@ -504,6 +510,7 @@ FINAL_EVALUATION = {
 
 @pytest.mark.parametrize("env_id", list(FINAL_EVALUATION))
 @pytest.mark.filterwarnings("ignore:.*CartPole-v0 is out of date")  # v0: a discrete env that is not JAX
+@pytest.mark.slow
 def test_sb3_evaluates_the_saved_model_as_the_engine_did(tmp_path, env_id) -> None:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import VecNormalize, unwrap_vec_normalize

@@ -77,6 +77,7 @@ def test_train_writes_the_run_directory(tmp_path, schedule, formula, end) -> Non
     assert (directory / "model.zip").exists()
 
 
+@pytest.mark.slow
 def test_the_paper_budget_ends_near_0_0732(tmp_path) -> None:
     # 1e5 steps at 256 per update: 391 updates, the last at p = 1 - 100096/1e5 < 0
     assert cli_train(tmp_path, "--set", "n_epochs=1", "--set", "eval_freq=0") == 0
@@ -136,6 +137,7 @@ SMOKE = {
 
 
 @pytest.mark.parametrize("env_id", list(SMOKE))
+@pytest.mark.slow
 def test_smoke_every_paper_task(tmp_path, env_id) -> None:
     suite = load_suite("paper")
     overrides = {

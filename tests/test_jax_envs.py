@@ -255,6 +255,7 @@ def test_reset_distribution(env_id: str) -> None:
 
 
 @pytest.mark.parametrize("env_id", JAX_ENV_IDS)
+@pytest.mark.slow
 def test_jit_vmap_scan_over_8_envs(env_id: str) -> None:
     env, _ = jax_env(env_id)
     n_envs, n_steps = 8, 500
@@ -307,6 +308,7 @@ def test_update_running_mean_std_by_hand() -> None:
     np.testing.assert_allclose(np.asarray(rms.var), [1.0, 0.0])
 
 
+@pytest.mark.slow
 def test_float32_statistics_stay_close_over_a_paper_length_stream() -> None:
     """62,500 updates of 16 (a paper Acrobot run's observation count): float32 against SB3's float64."""
     rng = np.random.default_rng(8)

@@ -161,6 +161,7 @@ def test_report_html_is_self_contained(hand_made) -> None:
     assert 'src="figures/' not in page and "http://" not in page and "https://" not in page
 
 
+@pytest.mark.slow
 def test_report_is_reproducible(hand_made, tmp_path: Path) -> None:
     root, written = hand_made
     again = build_report(root, tmp_path / "again", formats=["csv"])
@@ -341,6 +342,7 @@ def test_cli_report_bad_input_is_a_one_line_error(tmp_path: Path, capsys, argume
 # --- zoo logs through the CLI ------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_cli_report_on_a_zoo_folder_matches_pandas_on_its_monitor_files(tmp_path: Path) -> None:
     logs = tmp_path / "logs" / "ppo"
     rng = np.random.default_rng(0)
@@ -448,6 +450,7 @@ def _layout(browser: str, page: Path, profile: Path, width: int) -> dict:
     _chromium() is None, reason="no chromium / google-chrome on PATH: report.html not opened in a browser"
 )
 @pytest.mark.parametrize("width", [1280, 800])
+@pytest.mark.slow
 def test_report_html_renders_and_fits_the_window_in_headless_chromium(hand_made, tmp_path: Path, width: int) -> None:
     _, written = hand_made
     browser, url = _chromium(), written["html"].resolve().as_uri()

@@ -42,6 +42,7 @@ def local_grid(tmp_path_factory):
     return specs, out, summary
 
 
+@pytest.mark.slow
 def test_local_grid_runs_every_cell(local_grid) -> None:
     specs, out, summary = local_grid
     assert summary.exit_code == 0 and not summary.failed and not summary.skipped
@@ -57,6 +58,7 @@ def test_local_grid_runs_every_cell(local_grid) -> None:
     assert len({tuple(returns(spec.run_dir(out))) for spec in specs}) == len(specs)
 
 
+@pytest.mark.slow
 def test_a_rerun_skips_done_runs_and_touches_nothing(local_grid) -> None:
     specs, out, _ = local_grid
     before = {spec.run_dir(out): file_bytes(spec.run_dir(out)) for spec in specs}
@@ -75,6 +77,7 @@ def test_grid_runs_match_single_train_runs(local_grid, tmp_path) -> None:
     assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(out))
 
 
+@pytest.mark.slow
 def test_a_failing_run_is_isolated_and_reported(tmp_path, capsys) -> None:
     suite = load_suite("quick")
     task = {**TINY, "n_envs": 8, "n_steps": 32, "batch_size": 256}
@@ -145,6 +148,7 @@ def _done_dirs(out: Path) -> list[Path]:
     return [path.parent for path in out.rglob(rundir.RESULT_FILE) if rundir.is_done(path.parent)]
 
 
+@pytest.mark.slow
 def test_kill_9_of_a_worker_then_rerun_completes_each_run_exactly_once(tmp_path, local_grid) -> None:
     specs, reference_out, _ = local_grid
     grid = _cli_run(tmp_path, "--workers", "1")
@@ -186,6 +190,7 @@ def test_kill_9_of_a_worker_then_rerun_completes_each_run_exactly_once(tmp_path,
         assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(reference_out))
 
 
+@pytest.mark.slow
 def test_kill_9_of_the_whole_grid_then_rerun_redoes_only_incomplete_runs(tmp_path, local_grid) -> None:
     specs, reference_out, _ = local_grid
     grid = _cli_run(tmp_path, "--workers", "2")
@@ -206,6 +211,7 @@ def test_kill_9_of_the_whole_grid_then_rerun_redoes_only_incomplete_runs(tmp_pat
         assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(reference_out))
 
 
+@pytest.mark.slow
 def test_ctrl_c_leaves_interrupted_runs_incomplete(tmp_path) -> None:
     # 40,960 steps a run (tens of seconds): long enough that the interrupt lands while the runs train
     # on a loaded machine, where the tiny grid can finish first; short enough that the grid is gone
@@ -243,6 +249,7 @@ def test_a_different_spec_in_the_way_is_an_error_naming_the_field(local_grid, ca
 # --- Ray -------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_ray_executor_on_a_local_ray_instance_matches_the_local_executor(tmp_path, local_grid) -> None:
     specs, reference_out, _ = local_grid
     summary = runner.run_grid(specs, tmp_path, executor="ray", workers=2, quiet=True)
@@ -270,6 +277,7 @@ def test_a_ray_grid_shows_the_steps_of_runs_while_they_train(tmp_path) -> None:
     assert during == sorted(during)
 
 
+@pytest.mark.slow
 def test_ray_two_node_cluster_survives_losing_a_worker_node(tmp_path, local_grid) -> None:
     from ray.cluster_utils import Cluster
     from ray.util.state import list_tasks
@@ -303,6 +311,7 @@ def test_ray_two_node_cluster_survives_losing_a_worker_node(tmp_path, local_grid
         assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(reference_out))
 
 
+@pytest.mark.slow
 def test_a_jax_grid_trains_each_task_as_one_batched_group(tmp_path) -> None:
     specs = load_suite("quick").expand(schedules=["constant", "linear"], seeds=[0, 1], overrides=TINY, engine="jax")
     jobs, skipped = runner.plan(specs, tmp_path)
@@ -316,6 +325,7 @@ def test_a_jax_grid_trains_each_task_as_one_batched_group(tmp_path) -> None:
     assert len({tuple(returns(spec.run_dir(tmp_path))) for spec in specs}) == len(specs)
 
 
+@pytest.mark.slow
 def test_the_fork_server_holds_torch_but_no_jax_and_no_threads(local_grid) -> None:
     """Workers are forked from the fork server: it must be a single-threaded process without JAX.
 

@@ -48,6 +48,7 @@ def assert_metrics_equal_sb3s_reading(run: load.Run) -> None:
 
 
 @needs_authors_logs
+@pytest.mark.slow
 def test_the_authors_runs_all_load_with_the_schedule_they_ran() -> None:
     loaded = load.load_runs(AUTHORS_LOGS)
     assert loaded.excluded == []
