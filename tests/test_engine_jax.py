@@ -255,6 +255,7 @@ def check_run_dir(directory, spec) -> pd.DataFrame:
 
 
 @pytest.mark.parametrize("env_id", list(SMOKE))
+@pytest.mark.slow
 def test_smoke_writes_a_complete_run_directory(tmp_path, env_id) -> None:
     spec = jax_spec(env_id, "exponential", **SMOKE[env_id])
     directory = spec.run_dir(tmp_path)
@@ -266,6 +267,7 @@ def test_smoke_writes_a_complete_run_directory(tmp_path, env_id) -> None:
         assert (monitor["l"] == 200).all()
 
 
+@pytest.mark.slow
 def test_same_seed_same_numbers_other_seed_other_numbers(tmp_path) -> None:
     spec = jax_spec("CartPole-v1", seed=3, **CARTPOLE)
     train(spec, tmp_path / "a")
@@ -291,6 +293,7 @@ def test_evaluation_never_changes_training(tmp_path) -> None:
     assert rundir.read_evaluations(tmp_path / "plain") is None
 
 
+@pytest.mark.slow
 def test_group_members_equal_single_runs(tmp_path) -> None:
     specs = [
         jax_spec("CartPole-v1", schedule, seed, **CARTPOLE) for schedule in ("linear", "constant") for seed in (0, 1)
@@ -351,6 +354,7 @@ def test_cartpole_learns(tmp_path) -> None:
     assert rundir.read_result(tmp_path)["last100"] > 150
 
 
+@pytest.mark.slow
 def test_an_error_that_stops_a_group_fails_every_member(tmp_path) -> None:
     specs = [jax_spec("CartPole-v1", "linear", seed, **CARTPOLE) for seed in (0, 1)]
 
@@ -367,6 +371,7 @@ def test_an_error_that_stops_a_group_fails_every_member(tmp_path) -> None:
 
 
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "Acrobot-v1", "Pendulum-v0"])
+@pytest.mark.slow
 def test_no_compiled_program_runs_a_batched_lapack_kernel(env_id) -> None:
     """The deadlock of docs/jax_engine.md ("The hang"), kept out by construction.
 
@@ -377,7 +382,8 @@ def test_no_compiled_program_runs_a_batched_lapack_kernel(env_id) -> None:
     """
     import re
 
-    from clipdecay.engines.jax import _compiled, config_from_spec
+    from clipdecay.engines.jax.adapters import config_from_spec
+    from clipdecay.engines.jax.driver import _compiled
     from clipdecay.engines.jax.envs import make_jax_env
 
     env = make_jax_env(env_id)
@@ -405,10 +411,9 @@ POLICIES = {
 
 def engine_config(spec) -> ppo.Config:
     """The ``ppo.Config`` the engine trains ``spec`` with (compiled path: the JAX env's spaces)."""
-    from clipdecay.engines.jax import config_from_spec
+    from clipdecay.engines.jax.adapters import config_from_spec, spaces_config
     from clipdecay.engines.jax.envs import is_jax_env, make_jax_env
-    from clipdecay.engines.jax.host import spaces_config
-    from clipdecay.envs import make_vec_env
+    from clipdecay.engines.vec_env import make_vec_env
 
     if not is_jax_env(spec.env_id):
         env = make_vec_env(spec)
@@ -421,6 +426,7 @@ def engine_config(spec) -> ppo.Config:
 
 
 @pytest.mark.parametrize("env_id", list(POLICIES))
+@pytest.mark.slow
 def test_the_sb3_model_is_the_jax_policy(tmp_path, env_id) -> None:
     """Weights, biases, heads and log_std moved off their initial values (so that each one matters)
     go through the engine's export; SB3's PPO.load then gives the jax policy's deterministic actions,
@@ -429,7 +435,7 @@ def test_the_sb3_model_is_the_jax_policy(tmp_path, env_id) -> None:
 
     from clipdecay.engines.jax import normalize as vecnorm
     from clipdecay.engines.jax.sb3_model import save_compiled_policy, save_policy
-    from clipdecay.envs import make_vec_env
+    from clipdecay.engines.vec_env import make_vec_env
 
     spec = jax_spec(env_id, **POLICIES[env_id])
     config = engine_config(spec)
@@ -504,11 +510,12 @@ FINAL_EVALUATION = {
 
 @pytest.mark.parametrize("env_id", list(FINAL_EVALUATION))
 @pytest.mark.filterwarnings("ignore:.*CartPole-v0 is out of date")  # v0: a discrete env that is not JAX
+@pytest.mark.slow
 def test_sb3_evaluates_the_saved_model_as_the_engine_did(tmp_path, env_id) -> None:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import VecNormalize, unwrap_vec_normalize
 
-    from clipdecay.envs import make_vec_env
+    from clipdecay.engines.vec_env import make_vec_env
 
     overrides = FINAL_EVALUATION[env_id]
     spec = jax_spec(

@@ -77,6 +77,7 @@ def test_train_writes_the_run_directory(tmp_path, schedule, formula, end) -> Non
     assert (directory / "model.zip").exists()
 
 
+@pytest.mark.slow
 def test_the_paper_budget_ends_near_0_0732(tmp_path) -> None:
     # 1e5 steps at 256 per update: 391 updates, the last at p = 1 - 100096/1e5 < 0
     assert cli_train(tmp_path, "--set", "n_epochs=1", "--set", "eval_freq=0") == 0
@@ -136,6 +137,7 @@ SMOKE = {
 
 
 @pytest.mark.parametrize("env_id", list(SMOKE))
+@pytest.mark.slow
 def test_smoke_every_paper_task(tmp_path, env_id) -> None:
     suite = load_suite("paper")
     overrides = {
@@ -221,13 +223,15 @@ def test_tensorboard_logs(tmp_path) -> None:
 
 
 def test_list_shows_status(tmp_path, capsys) -> None:
+    """``list`` takes each run's status from ``rundir.status``: a run of another budget is no done run of
+    the suite's spec, and the line says which field differs."""
     assert cli_train(tmp_path, "--timesteps", "512", schedule="linear", seed=2) == 0
     capsys.readouterr()
     assert main(["list", "quick", "--out", str(tmp_path)]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 15
-    assert (
-        sum(line.startswith("done") for line in lines) == 1 and sum(line.startswith("pending") for line in lines) == 14
-    )
+    mismatched = [line for line in lines if line.startswith("mismatch")]
+    assert len(mismatched) == 1 and sum(line.startswith("pending") for line in lines) == 14
+    assert "seed_2" in mismatched[0] and "total_timesteps: 512 -> 100000" in mismatched[0]
     assert main(["list", "quick", "--as-train-args"]) == 0
     assert capsys.readouterr().out.splitlines()[0] == "--suite quick --env CartPole-v1 --schedule constant --seed 0"

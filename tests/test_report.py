@@ -142,6 +142,18 @@ def test_excluded_runs_are_listed_with_their_reason(hand_made) -> None:
     assert "python 3.11, stable_baselines3 2.9.2" in page  # versions in the inventory
 
 
+def test_markdown_and_html_are_one_document(hand_made) -> None:
+    """table.md and report.html render the same list of sections: the same headings in the same order,
+    but for the per-run inventory tables that only the page holds."""
+    import re
+
+    _, written = hand_made
+    markdown = [line.lstrip("#").strip() for line in written["md"].read_text().splitlines() if line.startswith("#")]
+    page = re.findall(r"<h[123]>(.*?)</h[123]>", written["html"].read_text())
+    assert [heading for heading in page if heading not in ("Runs counted", "Metrics per run")] == markdown
+    assert {"Figures", "Run inventory", "Excluded runs"} <= set(markdown)
+
+
 def test_report_html_is_self_contained(hand_made) -> None:
     _, written = hand_made
     page = written["html"].read_text()
@@ -149,6 +161,7 @@ def test_report_html_is_self_contained(hand_made) -> None:
     assert 'src="figures/' not in page and "http://" not in page and "https://" not in page
 
 
+@pytest.mark.slow
 def test_report_is_reproducible(hand_made, tmp_path: Path) -> None:
     root, written = hand_made
     again = build_report(root, tmp_path / "again", formats=["csv"])
@@ -329,6 +342,7 @@ def test_cli_report_bad_input_is_a_one_line_error(tmp_path: Path, capsys, argume
 # --- zoo logs through the CLI ------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_cli_report_on_a_zoo_folder_matches_pandas_on_its_monitor_files(tmp_path: Path) -> None:
     logs = tmp_path / "logs" / "ppo"
     rng = np.random.default_rng(0)
@@ -358,8 +372,8 @@ def test_cli_report_on_a_zoo_folder_matches_pandas_on_its_monitor_files(tmp_path
         assert runs.loc[run_id, "episodes"] == 300
     assert runs["schedule"].to_dict() == {1: "constant", 2: "constant", 3: "linear", 4: "linear"}
     assert set(runs["group"]) == {"zoo/rl-zoo3"}
-    page = (out / "report.html").read_text()
-    assert "no clip-fraction or clip-range curve" in page
+    for text in ((out / "report.html").read_text(), (out / "table.md").read_text()):
+        assert "no clip-fraction or clip-range curve" in text
     assert not (out / "figures" / "zoo_rl-zoo3_clipping.png").exists()
 
 
@@ -436,6 +450,7 @@ def _layout(browser: str, page: Path, profile: Path, width: int) -> dict:
     _chromium() is None, reason="no chromium / google-chrome on PATH: report.html not opened in a browser"
 )
 @pytest.mark.parametrize("width", [1280, 800])
+@pytest.mark.slow
 def test_report_html_renders_and_fits_the_window_in_headless_chromium(hand_made, tmp_path: Path, width: int) -> None:
     _, written = hand_made
     browser, url = _chromium(), written["html"].resolve().as_uri()
