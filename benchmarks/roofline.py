@@ -110,7 +110,8 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
     import jax.numpy as jnp
     import numpy as np
 
-    from clipdecay.engines.jax import config_from_spec, member_of, ppo
+    from clipdecay.engines.jax import ppo
+    from clipdecay.engines.jax.adapters import config_from_spec, member_of
     from clipdecay.engines.jax.envs import make_jax_env
 
     spec = specs[0]
