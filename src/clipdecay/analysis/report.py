@@ -200,15 +200,33 @@ def _concat(frames: Sequence[pd.DataFrame], columns: Sequence[str]) -> pd.DataFr
     return pd.concat(kept, ignore_index=True) if kept else pd.DataFrame(columns=list(columns))
 
 
-def reference_group(groups: Sequence[str]) -> str:
-    """The group the others are compared against: ``paper/sb3`` (the paper's suite on the reference
-    engine) if loaded, else another engine's ``paper`` suite, else the first.
+def comparison_pairs(groups: Sequence[str]) -> list[tuple[str, str]]:
+    """The (group, reference) pairs of ``differences.csv``: each pair differs in one factor, so that
+    each difference means one thing.
+
+    * the arm: ``<suite>/<engine>`` against ``paper/<engine>`` (e.g. ``paper-modern/jax - paper/jax``);
+    * the engine: ``<suite>/<engine>`` against ``<suite>/sb3``, SB3 being the reference engine
+      (e.g. ``paper/jax - paper/sb3``).
+
+    A group with neither partner is compared with the reference group: ``paper/sb3`` if loaded, else
+    another engine's ``paper`` suite, else the first group.
 
     :param groups: group labels (``suite/engine``), sorted.
     """
-    if f"{REFERENCE_SUITE}/sb3" in groups:
-        return f"{REFERENCE_SUITE}/sb3"
-    return next((group for group in groups if group.split("/")[0] == REFERENCE_SUITE), groups[0])
+    present = set(groups)
+    pairs = []
+    for group in groups:
+        suite, engine = group.split("/")
+        partners = [f"{REFERENCE_SUITE}/{engine}"] if suite != REFERENCE_SUITE else []
+        partners += [f"{suite}/sb3"] if engine != "sb3" else []
+        pairs += [(group, partner) for partner in partners if partner in present]
+    paired = {name for pair in pairs for name in pair}
+    if f"{REFERENCE_SUITE}/sb3" in present:
+        fallback = f"{REFERENCE_SUITE}/sb3"
+    else:
+        fallback = next((group for group in groups if group.split("/")[0] == REFERENCE_SUITE), groups[0])
+    pairs += [(group, fallback) for group in groups if group not in paired and group != fallback]
+    return pairs
 
 
 def build_report(
@@ -261,12 +279,10 @@ def build_report(
     groups = [analysis.group for analysis in analyses]
     differences = pd.DataFrame()
     if len(groups) > 1:
-        reference = reference_group(groups)
         differences = pd.concat(
             [
                 group_differences(runs_table, group, reference, reps=reps, seed=seed)
-                for group in groups
-                if group != reference
+                for group, reference in comparison_pairs(groups)
             ],
             ignore_index=True,
         )
@@ -529,7 +545,9 @@ def _difference_table(differences: pd.DataFrame) -> pd.DataFrame:
 
 
 DIFFERENCE_NOTE = (
-    "Difference of means (group − reference) per task and schedule, with a 95% two-sample percentile "
+    "Difference of means (group − reference) per task and schedule, between groups that differ in one "
+    "factor: the arm (a suite against the paper suite on the same engine) or the engine (the jax engine "
+    "against sb3 on the same suite). Each has a 95% two-sample percentile "
     "bootstrap interval and the seed counts; * marks an interval that excludes 0 (distinguishable); an "
     "interval containing 0 is not distinguishable."
 )
