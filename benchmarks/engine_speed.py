@@ -144,7 +144,7 @@ def time_host_parts(spec: RunSpec) -> dict[str, float]:
     config = config_from_spec(spec, obs.shape[1], False, low.shape[0], low, high)
     member = member_of(spec)
     key = jax.random.PRNGKey(spec.seed)
-    learner = ppo.init_learner(config, key)
+    learner = ppo.init_learner(config, key, member.clip_range)
     shape = (spec.n_steps, spec.n_envs)
     rollout = ppo.Rollout(
         obs=jnp.asarray(rng.standard_normal((*shape, obs.shape[1])), jnp.float32),

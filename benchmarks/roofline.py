@@ -146,7 +146,7 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
         last_values=jnp.zeros((n, config.n_envs), jnp.float32),
         last_dones=jnp.zeros((n, config.n_envs), jnp.float32),
     )
-    learners = stack([ppo.init_learner(config, jax.random.PRNGKey(s.seed)) for s in specs])  # one by one
+    learners = stack([ppo.init_learner(config, jax.random.PRNGKey(s.seed), member_of(s).clip_range) for s in specs])
     num_timesteps = jnp.full(n, config.rollout_size, jnp.int32)
     keys = jax.random.split(jax.random.PRNGKey(1), n)
     learn = compiled("update", ppo.make_learn(config), learners, rollout, num_timesteps, members, keys)

@@ -193,12 +193,49 @@ def test_distributions_against_sb3(kind) -> None:
 
 
 def test_schedules_in_jax_match_the_schedule_classes() -> None:
+    from clipdecay.schedules import ConstantClip, CosineClip, ExponentialClip, KLAdaptiveClip, LinearClip, StepClip
+
+    schedules = (
+        ConstantClip(0.2),
+        LinearClip(0.3),
+        ExponentialClip(0.4, alpha=0.95),
+        LinearClip(0.2, final=0.1),
+        ExponentialClip(0.2, alpha=0.999, final=0.05),
+        CosineClip(0.2, final=0.02),
+        StepClip(0.2, at=(0.25, 0.5, 0.75), values=(0.15, 0.1, 0.05)),
+        KLAdaptiveClip(0.2),
+    )
+    assert {ppo.SCHEDULE_KINDS[int(ppo.schedule_params(s).kind)] for s in schedules} == set(ppo.SCHEDULE_KINDS)
+    for schedule in schedules:
+        for p in (1.0, 0.8, 0.5, 0.49, 0.26, 0.01, -0.002):
+            value = float(ppo.schedule_value(ppo.schedule_params(schedule), jnp.float32(p)))
+            assert value == pytest.approx(schedule(p), rel=1e-5, abs=1e-7), (schedule, p)
+
+
+def test_the_paper_schedules_keep_their_numbers_in_jax() -> None:
+    """The formulas of the paper's three as they were before the new kinds (float32, to the bit)."""
     from clipdecay.schedules import ConstantClip, ExponentialClip, LinearClip
 
-    for schedule in (ConstantClip(0.2), LinearClip(0.3), ExponentialClip(0.4, alpha=0.95)):
-        for p in (1.0, 0.5, 0.01, -0.002):
-            value = float(ppo.schedule_value(ppo.schedule_params(schedule), jnp.float32(p)))
-            assert value == pytest.approx(schedule(p), rel=1e-5, abs=1e-7)
+    p = jnp.linspace(-0.01, 1.0, 1001, dtype=jnp.float32)
+    value = jax.jit(jax.vmap(ppo.schedule_value, in_axes=(None, 0)))
+    for initial in (0.2, 0.4, 1e-3):
+        e0 = jnp.float32(initial)
+        constant = value(ppo.schedule_params(ConstantClip(initial)), p)
+        np.testing.assert_array_equal(constant, jnp.broadcast_to(e0, p.shape))
+        np.testing.assert_array_equal(value(ppo.schedule_params(LinearClip(initial)), p), jnp.maximum(p * e0, 0.0))
+        for alpha in (0.99, 0.95):
+            before = jnp.maximum(jnp.float32(alpha) ** (100.0 * (1.0 - p)) * e0, 0.0)
+            np.testing.assert_array_equal(value(ppo.schedule_params(ExponentialClip(initial, alpha)), p), before)
+
+
+def test_user_classes_have_no_data_form() -> None:
+    from clipdecay.schedules import LinearClip
+
+    class Mine(LinearClip):  # a subclass may compute anything: not the built-in type
+        pass
+
+    with pytest.raises(ValueError, match="no built-in schedule type"):
+        ppo.schedule_params(Mine(0.2))
 
 
 # --- run directories ----------------------------------------------------------------------------
@@ -312,6 +349,34 @@ def test_group_members_equal_single_runs(tmp_path) -> None:
         assert rundir.read_updates(tmp_path / "group" / name)["clip_range"].iloc[-1] == pytest.approx(
             spec.clip_schedule()(0.0), abs=1e-7
         )
+
+
+NEW_KINDS = {
+    "cosine": {"type": "cosine", "initial": 0.2, "final": 0.05},
+    "step": {"type": "step", "initial": 0.2, "at": [0.4, 0.7], "values": [0.1, 0.05]},
+    "exponential-final": {"type": "exponential", "initial": 0.2, "alpha": 0.95, "final": 0.1},
+    "kl-adaptive": {"type": "kl-adaptive", "initial": 0.2, "kl_low": 0.0, "kl_high": 0.001, "factor": 1.5},
+}
+
+
+def test_a_group_mixing_schedule_kinds_equals_single_runs(tmp_path) -> None:
+    tiny = {"total_timesteps": 1024, "eval_freq": 0}  # 4 updates of 8 x 32
+    specs = [jax_spec("CartPole-v1", "linear", 0, clip_range=clip, **tiny) for clip in NEW_KINDS.values()]
+    train_group(specs, [tmp_path / "group" / name for name in NEW_KINDS])
+    same = [col for col in rundir.UPDATE_COLUMNS if col != "fps"]
+    for name, spec in zip(NEW_KINDS, specs, strict=True):
+        train(spec, tmp_path / "single" / name)
+        columns = ["r", "l", "timestep", "env"]
+        monitors = [rundir.read_monitor(tmp_path / kind / name)[columns] for kind in ("group", "single")]
+        pd.testing.assert_frame_equal(*monitors)
+        group, single = (rundir.read_updates(tmp_path / kind / name)[same] for kind in ("group", "single"))
+        pd.testing.assert_frame_equal(group, single, rtol=1e-4, atol=1e-6)  # vmapped float32 sums: last bits
+        pd.testing.assert_series_equal(group["clip_range"], single["clip_range"], rtol=1e-6)
+        if name != "kl-adaptive":
+            schedule = spec.clip_schedule()
+            expected = [schedule(p) for p in group["progress_remaining"]]
+            np.testing.assert_allclose(group["clip_range"], expected, rtol=1e-6)
+    assert rundir.read_updates(tmp_path / "group" / "step")["clip_range"].round(6).tolist() == [0.2, 0.1, 0.05, 0.05]
 
 
 def test_group_rejects_members_that_differ_in_more_than_seed_and_schedule(tmp_path) -> None:
@@ -439,7 +504,7 @@ def test_the_sb3_model_is_the_jax_policy(tmp_path, env_id) -> None:
 
     spec = jax_spec(env_id, **POLICIES[env_id])
     config = engine_config(spec)
-    params = jax.jit(ppo.init_learner, static_argnums=0)(config, jax.random.PRNGKey(0)).params
+    params = jax.jit(ppo.init_learner, static_argnums=0)(config, jax.random.PRNGKey(0), ppo.schedule_params(0.2)).params
     leaves, tree = jax.tree.flatten(params)
     keys = jax.random.split(jax.random.PRNGKey(1), len(leaves))
     params = jax.tree.unflatten(tree, [x + 0.3 * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys)])
@@ -543,3 +608,9 @@ def test_sb3_evaluates_the_saved_model_as_the_engine_did(tmp_path, env_id) -> No
         np.testing.assert_allclose(returns, logged["return"], rtol=1e-4)
     else:
         assert returns == logged["return"].tolist()
+
+
+def test_a_user_schedule_class_is_refused_by_name_before_training() -> None:
+    spec = jax_spec("CartPole-v1", clip_range={"type": "clipdecay.schedules:LinearClip", "initial": 0.2})
+    with pytest.raises(ValueError, match=r"clip_range.type: clipdecay.schedules:LinearClip is a user.s class, which only"):
+        check_spec(spec)

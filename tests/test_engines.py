@@ -75,3 +75,48 @@ def test_a_spec_the_engine_cannot_run_is_an_error_before_anything_is_made(
     err = capsys.readouterr().err
     assert err.startswith("clipdecay: error:") and err.count("\n") == 1 and f"{field}:" in err
     assert not any(tmp_path.iterdir())  # no run directory, no spec.json, no result.json
+
+
+SCHEDULES = {
+    "linear-to-0.1": "{type: linear, initial: 0.2, final: 0.1}",
+    "exponential-0.95-to-0": "{type: exponential, initial: 0.2, alpha: 0.95, final: 0.0}",
+    "cosine": "{type: cosine, initial: 0.2}",
+    "step": "{type: step, initial: 0.2, at: [0.3, 0.6], values: [0.1, 0.04]}",
+}
+
+
+def _train_both(tmp_path, setting: str, timesteps: int) -> dict:
+    updates = {}
+    for engine in ("sb3", "jax"):
+        args = ["train", "--env", "CartPole-v1", "--schedule", "linear", "--seed", "0", "--engine", engine]
+        out = tmp_path / engine
+        assert main([*args, "--timesteps", str(timesteps), "--set", "eval_freq=0", "--set", setting,
+                     "--set", "learning_rate=1.0e-3", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+        updates[engine] = rundir.read_updates(out / f"paper/{engine}/CartPole-v1/linear/seed_0")
+    return updates
+
+
+@pytest.mark.parametrize("name", list(SCHEDULES))
+def test_both_engines_use_the_same_clip_range_at_every_update(tmp_path, name) -> None:
+    updates = _train_both(tmp_path, f"clip_range={SCHEDULES[name]}", 8 * 32 * 5)  # 5 updates
+    sb3, jax = updates["sb3"], updates["jax"]
+    assert list(jax["progress_remaining"]) == pytest.approx(list(sb3["progress_remaining"]), abs=1e-7)
+    assert list(jax["clip_range"]) == pytest.approx(list(sb3["clip_range"]), rel=1e-6, abs=1e-7)
+    assert len(set(sb3["clip_range"].round(6))) > 1  # it moved
+
+
+def test_kl_adaptive_above_its_band_shrinks_by_the_factor_down_to_the_bound(tmp_path) -> None:
+    # a band of [0, 0]: every update's KL (> 0 after the first of the 20 epochs; a constant learning rate,
+    # so the last update moves the policy too) is above it
+    setting = "clip_range={type: kl-adaptive, initial: 0.2, kl_low: 0, kl_high: 0, factor: 2, minimum: 0.03}"
+    updates = _train_both(tmp_path, setting, 8 * 32 * 5)
+    for engine, table in updates.items():
+        assert (table["approx_kl"] > 0).all(), engine
+        assert list(table["clip_range"]) == pytest.approx([0.2, 0.1, 0.05, 0.03, 0.03], rel=1e-6), engine
+
+
+def test_kl_adaptive_below_its_band_grows_up_to_the_bound(tmp_path) -> None:
+    setting = "clip_range={type: kl-adaptive, initial: 0.2, kl_low: 1.0e+6, kl_high: 1.0e+6, factor: 1.5, maximum: 0.4}"
+    updates = _train_both(tmp_path, setting, 8 * 32 * 4)
+    for engine, table in updates.items():
+        assert list(table["clip_range"]) == pytest.approx([0.2, 0.3, 0.4, 0.4], rel=1e-6), engine

@@ -1,5 +1,6 @@
 """Suites: the paper's hyperparameters as setup.md lists them, expansion, and errors that name the field."""
 
+import re
 import textwrap
 
 import pytest
@@ -162,7 +163,7 @@ def test_suite_file(tmp_path) -> None:
         (("n_envs: 2", "n_envz: 2"), "suite.yaml: tasks.CartPole-v1.n_envz: unknown field"),
         (("n_envs: 2", "n_envs: two"), "tasks.CartPole-v1.n_envs: Input should be a valid integer"),
         (("CartPole-v1", "CartPol-v1"), "unknown Gymnasium environment 'CartPol-v1'; did you mean CartPole-v1"),
-        (("{type: linear}", "{type: cosine}"), "tasks.CartPole-v1.clip_range: type: expected one of"),
+        (("{type: linear}", "{type: sine}"), "tasks.CartPole-v1.clip_range: type: expected one of"),
         (("name: mine", "nam: mine"), "suite.yaml.nam: unknown field"),
         (("clip_range_initial: 0.2, ", ""), "clip_range_initial: missing"),
         (("tasks:", "tasks: [\n"), "not valid YAML"),
@@ -181,3 +182,19 @@ def test_unknown_suite_and_selection() -> None:
         load_suite("paper").expand(schedules=["cosine"])
     with pytest.raises(SpecError, match="unknown schedule 'cosine'"):
         load_suite("paper").spec("CartPole-v1", "cosine", 0)
+
+
+@pytest.mark.parametrize(
+    ("schedule", "message"),
+    [
+        ("{type: step, at: [0.5, 0.2], values: [0.1, 0.05]}", "tasks.CartPole-v1.clip_range: at: expected increasing"),
+        ("{type: cosine, final: -0.1}", "tasks.CartPole-v1.clip_range: final: expected a value >= 0"),
+        ("{type: kl-adaptive, factor: 0.5}", "tasks.CartPole-v1.clip_range: factor: expected a value > 1"),
+        ("{type: exponential, alpha: 0.95, final: x}", "tasks.CartPole-v1.clip_range: final: expected a finite number"),
+    ],
+)
+def test_a_new_schedule_s_bad_field_is_named_when_the_suite_loads(tmp_path, schedule, message) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(f"name: bad\nextends: paper\nschedules:\n  mine: {schedule}\n")
+    with pytest.raises(SpecError, match=re.escape(message)):
+        load_suite(path)

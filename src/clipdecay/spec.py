@@ -32,7 +32,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from clipdecay.schedules import Schedule, ScheduleError, schedule_from_config
+from clipdecay.schedules import KLAdaptiveClip, Schedule, ScheduleError, schedule_from_config
 
 ENGINES: tuple[str, ...] = ("sb3", "jax")
 """The training engines a spec may name; ``clipdecay.engines`` maps each to its module."""
@@ -109,13 +109,15 @@ class RunSpec(BaseModel):
     @field_validator("clip_range")
     @classmethod
     def _valid_clip_range(cls, value: dict[str, Any]) -> dict[str, Any]:
-        return _checked_schedule(value).to_config()
+        return _normalized_schedule(value)
 
     @field_validator("learning_rate")
     @classmethod
     def _valid_learning_rate(cls, value: float | dict[str, Any]) -> float | dict[str, Any]:
         if isinstance(value, dict):
-            return _checked_schedule(value).to_config()
+            if value.get("type") == KLAdaptiveClip.type_name:
+                raise ValueError("kl-adaptive follows the KL with the clip range; it is no learning-rate schedule")
+            return _normalized_schedule(value)
         if not (math.isfinite(value) and value > 0):
             raise ValueError(f"expected a number > 0 or a schedule mapping, got {value!r}")
         return value
@@ -136,11 +138,12 @@ class RunSpec(BaseModel):
 
     # --- what engines use ---
 
-    def clip_schedule(self) -> Schedule:
-        """The clip range as a schedule object (usable as SB3's ``clip_range=``)."""
+    def clip_schedule(self) -> Schedule | Any:
+        """The clip range as a schedule object (usable as SB3's ``clip_range=``); a user's own class
+        (``type: package.module:Class``) is whatever that class builds."""
         return schedule_from_config(self.clip_range, "clip_range")
 
-    def learning_rate_schedule(self) -> Schedule | float:
+    def learning_rate_schedule(self) -> Schedule | Any | float:
         """The learning rate: a float, or a schedule object when the spec gives a mapping."""
         if isinstance(self.learning_rate, dict):
             return schedule_from_config(self.learning_rate, "learning_rate")
@@ -158,11 +161,13 @@ class RunSpec(BaseModel):
         return _build_spec({**self.to_json(), **_merge_dotted(self.to_json(), overrides, where)}, where)
 
 
-def _checked_schedule(value: Mapping[str, Any]) -> Schedule:
+def _normalized_schedule(value: Mapping[str, Any]) -> dict[str, Any]:
+    """The mapping of a schedule built from ``value`` (a user's class: ``value`` as given, once it builds)."""
     try:
-        return schedule_from_config(value, "schedule")
+        schedule = schedule_from_config(value, "schedule")
     except ScheduleError as err:
         raise ValueError(str(err).removeprefix("schedule").removeprefix(": ").removeprefix(".")) from None
+    return schedule.to_config() if isinstance(schedule, Schedule) else dict(value)
 
 
 def _format_validation_error(err: ValidationError, where: str) -> str:
@@ -336,7 +341,7 @@ class Suite:
             for env_id in self.tasks:
                 fields = dict(self.spec(env_id, schedule, seed=0).clip_range)
                 kind = str(fields.pop("type"))
-                parameters = ", ".join([kind, *(f"{key} {value:g}" for key, value in fields.items())])
+                parameters = ", ".join([kind, *(f"{key} {_shown(value)}" for key, value in fields.items())])
                 tasks_by_parameters.setdefault(parameters, []).append(env_id)
             for index, (parameters, env_ids) in enumerate(tasks_by_parameters.items()):
                 where = f" on {', '.join(env_ids)}" if len(tasks_by_parameters) > 1 else ""
@@ -350,6 +355,13 @@ class Suite:
 
     def __repr__(self) -> str:
         return f"Suite({self.name!r}: {self._grid_size()})"
+
+
+def _shown(value: Any) -> str:
+    """A schedule field as ``describe`` shows it: ``0.2``, ``[0.5, 0.75]``, or the value as text."""
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_shown(x) for x in value) + "]"
+    return f"{value:g}" if isinstance(value, (int, float)) and not isinstance(value, bool) else str(value)
 
 
 def counted(count: int, noun: str) -> str:

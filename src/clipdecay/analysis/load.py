@@ -32,7 +32,7 @@ import yaml
 from stable_baselines3.common.monitor import load_results
 
 from clipdecay import rundir
-from clipdecay.schedules import SCHEDULE_TYPES, Schedule
+from clipdecay.schedules import ConstantClip, ExponentialClip, LinearClip, Schedule
 
 ZOO_SUITE = "zoo"
 ZOO_ENGINE = "rl-zoo3"
@@ -379,7 +379,7 @@ def fit_clip_schedule(progress_remaining: np.ndarray, clip_range: np.ndarray) ->
     progress = np.asarray(progress_remaining, dtype=float)
     values = np.asarray(clip_range, dtype=float)
     fits = []
-    for schedule_type in SCHEDULE_TYPES.values():
+    for schedule_type in (ConstantClip, LinearClip, ExponentialClip):  # the zoo's logs ran the paper's three
         unit = schedule_type(1.0)
         shape = np.array([unit(p) for p in progress])
         if not shape @ shape > 0:

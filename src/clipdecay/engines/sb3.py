@@ -7,6 +7,7 @@ is added through callbacks, so the algorithm is SB3's own, untouched:
   records (``train/clip_range``, ``train/clip_fraction``, ...), read before the logger is dumped.
   It also writes the last update, which SB3's own logger never dumps (``learn`` dumps before
   ``train``, so the final update's values are left in the logger when training ends).
+* ``KLAdaptiveCallback`` moves a ``kl-adaptive`` clip range after each update by the KL it measured.
 * ``EvaluationLog`` is rl-zoo3's ``EvalCallback`` (deterministic episodes on a separate env that
   shares the normalization statistics; ``evaluations.npz`` as the zoo writes it) that also writes
   ``evaluations.csv``. Evaluation uses its own env and deterministic actions, so it draws nothing
@@ -15,6 +16,7 @@ is added through callbacks, so the algorithm is SB3's own, untouched:
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from collections.abc import Callable
@@ -24,12 +26,13 @@ from typing import Any
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
-from stable_baselines3.common.utils import safe_mean
+from stable_baselines3.common.utils import FloatSchedule, safe_mean
 
 from clipdecay import rundir
 from clipdecay.engines import eval_every, tensorboard_name
 from clipdecay.engines.vec_env import make_vec_env
 from clipdecay.registry import check_spaces
+from clipdecay.schedules import KLAdaptiveClip
 from clipdecay.spec import RunSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
@@ -152,6 +155,38 @@ class UpdateLog(BaseCallback):
             self.progress({**row, "total_timesteps": self.total_timesteps, "last100": last100})
 
 
+class KLAdaptiveCallback(BaseCallback):
+    """kl-adaptive in SB3: after each update the model's clip schedule becomes the ``KLAdaptiveClip`` of
+    the next value (``KLAdaptiveClip.next`` of the clip range and ``train/approx_kl`` that update
+    logged), so the next ``train()`` clips with it and ``model.zip`` stores where it got to.
+
+    Like ``UpdateLog`` it reads the logger when the next rollout starts (or training ends), before
+    ``learn`` dumps it.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._seen_gradient_steps = 0
+
+    def _on_rollout_start(self) -> None:
+        self._adapt_if_new()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        self._adapt_if_new()
+
+    def _adapt_if_new(self) -> None:
+        if self.model._n_updates == self._seen_gradient_steps:  # no train() since the last change
+            return
+        self._seen_gradient_steps = self.model._n_updates
+        schedule = getattr(self.model.clip_range, "value_schedule", self.model.clip_range)  # SB3's FloatSchedule
+        values = self.model.logger.name_to_value
+        following = schedule.next(float(values["train/clip_range"]), float(values["train/approx_kl"]))
+        self.model.clip_range = FloatSchedule(dataclasses.replace(schedule, initial=following))
+
+
 class EvaluationLog(EvalCallback):
     """rl-zoo3's periodic evaluation, also written to ``evaluations.csv`` (one row per episode).
 
@@ -208,6 +243,8 @@ def train(
         env = make_vec_env(spec, monitor_path=writer.run_dir / rundir.MONITOR_FILE)
         model = build_model(spec, env, str(tensorboard_log) if tensorboard_log is not None else None)
         callbacks: list[BaseCallback] = [UpdateLog(writer, spec.total_timesteps, progress)]
+        if isinstance(spec.clip_schedule(), KLAdaptiveClip):
+            callbacks.append(KLAdaptiveCallback())
         if spec.eval_freq > 0:
             eval_env = make_vec_env(spec, for_evaluation=True)
             callbacks.append(EvaluationLog(eval_env, writer, eval_every(spec), spec.eval_episodes))

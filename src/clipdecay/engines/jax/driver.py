@@ -34,6 +34,7 @@ from clipdecay.engines.jax.files import RunFiles
 from clipdecay.engines.jax.host import train_host
 from clipdecay.engines.jax.sb3_model import save_compiled_policy
 from clipdecay.registry import check_env_id, check_spaces, env_spaces
+from clipdecay.schedules import SCHEDULE_TYPES, is_builtin
 from clipdecay.spec import RunSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
@@ -65,6 +66,12 @@ def check_spec(spec: RunSpec) -> None:
     except ValueError as err:
         raise ValueError(f"batch_size: {err}") from None
     for field, schedule in (("clip_range", spec.clip_schedule()), ("learning_rate", spec.learning_rate_schedule())):
+        if not isinstance(schedule, float) and not is_builtin(schedule):
+            raise ValueError(
+                f"{field}.type: {getattr(spec, field)['type']} is a user's class, which only the sb3 engine runs: "
+                "the jax engine compiles a schedule as data, so it takes one of the built-in types "
+                f"{sorted(SCHEDULE_TYPES)} (clipdecay list shows their parameters)"
+            )
         initial = getattr(schedule, "initial", schedule)
         with np.errstate(over="ignore", under="ignore"):
             as_float32 = np.float32(initial)
@@ -211,7 +218,7 @@ def _compiled(config: ppo.Config, env_id: str, n_members: int) -> tuple[Any, Any
     the pool. Upstream turned the parallel batching off for open-source builds after 0.11.0.
     """
     program = ppo.make_train(config, make_jax_env(env_id))
-    schedule = ppo.ScheduleParams(*(jax.ShapeDtypeStruct((), dtype) for dtype in (jnp.int32, jnp.float32, jnp.float32)))
+    schedule = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), ppo.schedule_params(1.0))
     member = ppo.Member(jax.ShapeDtypeStruct((2,), jnp.uint32), jax.ShapeDtypeStruct((), jnp.int32), schedule, schedule)
     init = jax.jit(program.init).lower(member).compile()
     batched = functools.partial(jax.tree.map, lambda x: jax.ShapeDtypeStruct((n_members, *x.shape), x.dtype))

@@ -100,7 +100,7 @@ def train_host(files: RunFiles, on_update: Callable[..., None] | None) -> None:
 
     member = member_of(spec)
     key, init_key = jax.random.split(member.key)
-    learner = jax.jit(ppo.init_learner, static_argnums=0)(config, init_key)  # one compile, not one per op
+    learner = jax.jit(ppo.init_learner, static_argnums=0)(config, init_key, member.clip_range)  # one compile
     act, value, predict, learn, noise_fn = _compiled(config, learner, member)
     finite = jax.jit(ppo.params_finite)
     env.seed(spec.seed)  # as SB3's PPO(seed=...): env i is seeded with seed + i
