@@ -610,7 +610,12 @@ def test_sb3_evaluates_the_saved_model_as_the_engine_did(tmp_path, env_id) -> No
         assert returns == logged["return"].tolist()
 
 
-def test_a_user_schedule_class_is_refused_by_name_before_training() -> None:
-    spec = jax_spec("CartPole-v1", clip_range={"type": "clipdecay.schedules:LinearClip", "initial": 0.2})
-    with pytest.raises(ValueError, match=r"clip_range.type: clipdecay.schedules:LinearClip is a user.s class, which only"):
-        check_spec(spec)
+def test_a_user_schedule_class_is_refused_by_name_before_training(tmp_path, capsys) -> None:
+    args = ["train", "--env", "CartPole-v1", "--schedule", "linear", "--seed", "0", "--engine", "jax"]
+    setting = "clip_range.type=user_schedules:SquareRootClip"
+    assert main([*args, "--set", setting, "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "clip_range.type: user_schedules:SquareRootClip is a user's class, which only the sb3 engine runs" in err
+    assert not any(tmp_path.iterdir())
+    built_in = jax_spec("CartPole-v1", clip_range={"type": "clipdecay.schedules:CosineClip", "initial": 0.2})
+    check_spec(built_in)  # a built-in type named by its path is data: the jax engine runs it

@@ -235,3 +235,14 @@ def test_list_shows_status(tmp_path, capsys) -> None:
     assert "seed_2" in mismatched[0] and "total_timesteps: 512 -> 100000" in mismatched[0]
     assert main(["list", "quick", "--as-train-args"]) == 0
     assert capsys.readouterr().out.splitlines()[0] == "--suite quick --env CartPole-v1 --schedule constant --seed 0"
+
+
+def test_a_user_schedule_class_trains(tmp_path) -> None:
+    import user_schedules
+
+    args = ["train", "--env", "CartPole-v1", "--schedule", "linear", "--seed", "0", "--timesteps", "768"]
+    setting = "clip_range.type=user_schedules:SquareRootClip"  # over linear's {initial: 0.2}
+    assert main([*args, "--set", setting, "--set", "eval_freq=0", "--out", str(tmp_path), "--quiet"]) == 0
+    updates = rundir.read_updates(tmp_path / "paper/sb3/CartPole-v1/linear/seed_0")
+    schedule = user_schedules.SquareRootClip(0.2)
+    assert list(updates["clip_range"]) == pytest.approx([schedule(p) for p in updates["progress_remaining"]])
