@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from clipdecay import rundir, runner
+from clipdecay.schedules import schedule_types_help
 from clipdecay.spec import SpecError, load_suite, packaged_suites, parse_overrides
 
 DEFAULT_OUT = Path("runs")
@@ -64,7 +65,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar (one line per finished run still)")
 
-    listing = commands.add_parser("list", help="the packaged suites, or the runs of one suite and their status")
+    listing = commands.add_parser(
+        "list", help="the packaged suites and the schedule types, or the runs of one suite and their status"
+    )
     listing.add_argument("suite", nargs="?", help="a packaged suite's name or a suite file")
     listing.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output root to read run status from")
     listing.add_argument("--as-train-args", action="store_true", help="one line of clipdecay train arguments per run")
@@ -223,6 +226,9 @@ def _list(args: argparse.Namespace) -> int:
         for name in packaged_suites():
             suite = load_suite(name)
             print(f"{name}: {suite.description}\n{textwrap.indent(suite.describe(), '  ')}\n")
+        print("schedule types (clip_range: {type: ..., initial: ..., ...}; or type: package.module:Class, sb3 only):")
+        for kind, parameters, summary in schedule_types_help():
+            print(f"  {kind}({parameters})\n      {summary}")
         return 0
     suite = load_suite(args.suite)
     for spec in suite.expand():

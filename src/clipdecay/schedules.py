@@ -358,7 +358,7 @@ def schedule_types_help() -> list[tuple[str, str, str]]:
             for f in dataclasses.fields(cls)[1:]
         ]
         summary = (cls.__doc__ or "").strip().split("\n\n")[0]
-        rows.append((name, ", ".join(parameters), " ".join(summary.split())))
+        rows.append((name, ", ".join(parameters), " ".join(summary.replace("``", "").split())))
     return rows
 
 
