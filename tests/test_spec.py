@@ -198,3 +198,21 @@ def test_a_new_schedule_s_bad_field_is_named_when_the_suite_loads(tmp_path, sche
     path.write_text(f"name: bad\nextends: paper\nschedules:\n  mine: {schedule}\n")
     with pytest.raises(SpecError, match=re.escape(message)):
         load_suite(path)
+
+
+def test_the_schedules_suite_is_paper_modern_with_nine_schedules() -> None:
+    from clipdecay.engines.jax import check_spec
+
+    suite, modern = load_suite("schedules"), load_suite("paper-modern")
+    assert suite.engine == "jax" and suite.seeds == 10 and suite.tasks == ("CartPole-v1", "Acrobot-v1", "Pendulum-v0")
+    assert suite.schedules == (
+        "constant", "linear", "exponential", "exponential-0.95", "exponential-0.999",
+        "cosine", "step", "kl-adaptive", "linear-to-0.1",
+    )  # fmt: skip
+    for env_id in suite.tasks:  # the paper's settings: only the schedule differs from paper-modern's linear
+        ours = suite.spec(env_id, "linear-to-0.1", 0).to_json()
+        theirs = modern.spec(env_id, "linear", 0).to_json()
+        differing = {key for key in ours if ours[key] != theirs[key]}
+        assert differing == {"suite", "engine", "schedule", "clip_range"}
+    for spec in suite.expand(seeds=[0]):
+        check_spec(spec)  # every cell runs on the jax engine

@@ -1,0 +1,39 @@
+"""The mujoco suite: each MuJoCo v5 task trains a few updates on both engines (jax: the host path)."""
+
+import pytest
+
+from clipdecay import rundir
+from clipdecay.engines import get_check_spec, get_train
+from clipdecay.spec import load_suite
+
+pytest.importorskip("mujoco", reason="the mujoco suite needs `pip install 'clipdecay[mujoco]'`")
+
+TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]
+TINY = {"n_steps": 64, "batch_size": 32, "n_epochs": 2, "total_timesteps": 128, "eval_freq": 128, "eval_episodes": 1}
+
+
+def test_the_suite_is_rl_zoo3_s_tuned_ppo() -> None:
+    suite = load_suite("mujoco")
+    assert suite.tasks == tuple(TASKS) and suite.schedules == ("constant", "linear", "exponential")
+    hopper = suite.spec("Hopper-v5", "exponential", 0)
+    assert hopper.clip_range == {"type": "exponential", "initial": 0.2, "alpha": 0.99}  # its tuned clip_range
+    assert (hopper.n_steps, hopper.batch_size, hopper.gamma, hopper.learning_rate) == (512, 32, 0.999, 9.80828e-05)
+    assert hopper.bootstrap_timeouts and hopper.normalize_obs and hopper.normalize_reward
+    assert suite.spec("Walker2d-v5", "linear", 0).net_arch_pi == [64, 64]  # the zoo gives it no policy_kwargs
+    for engine in ("sb3", "jax"):
+        for spec in suite.expand(seeds=[0], engine=engine):
+            get_check_spec(engine)(spec)
+
+
+@pytest.mark.parametrize("engine", ["sb3", pytest.param("jax", marks=pytest.mark.slow)])  # jax: ~15 s of compiling
+@pytest.mark.parametrize("env_id", TASKS)
+def test_smoke(tmp_path, env_id, engine) -> None:
+    spec = load_suite("mujoco").spec(env_id, "exponential", 0, TINY, engine=engine)
+    get_train(engine)(spec, spec.run_dir(tmp_path))
+    directory = spec.run_dir(tmp_path)
+    assert rundir.read_result(directory)["status"] == "done"
+    updates = rundir.read_updates(directory)
+    assert list(updates["timestep"]) == [64, 128]
+    assert list(updates["clip_range"]) == pytest.approx([spec.clip_schedule()(p) for p in updates["progress_remaining"]])
+    assert len(rundir.read_evaluations(directory)) == 1
+    assert (directory / rundir.MODEL_FILE).exists() and (directory / rundir.VECNORMALIZE_FILE).exists()
