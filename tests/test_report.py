@@ -542,3 +542,29 @@ def test_report_on_a_small_real_run(tmp_path: Path) -> None:
         assert table.loc[schedule, "episodes"] == result["episodes"]
     assert (tmp_path / "report" / "figures" / "quick_sb3_clipping.png").stat().st_size > 1000
     assert '<table class="table1">' in (tmp_path / "report" / "report.html").read_text()
+
+
+def test_the_report_compares_whatever_schedules_the_runs_have_with_constant(tmp_path: Path) -> None:
+    from clipdecay.analysis.figures import schedule_colors
+
+    bases = {"constant": 0.0, "cosine": 5.0, "kl-adaptive": -5.0}  # added to each task's return
+    for env_id, task_base in (("CartPole-v1", 400.0), ("Pendulum-v0", -200.0)):
+        for schedule, shift in bases.items():
+            for seed in SEEDS:
+                write_run_dir(tmp_path, env_id, schedule, seed, [task_base + shift + seed] * 120, suite="schedules",
+                              engine="jax", update_timesteps=[300, 600, 900, 1200], total_timesteps=1200)  # fmt: skip
+    written = build_report(tmp_path, tmp_path / "report")
+    aggregates = pd.read_csv(written["aggregates_csv"])
+    poi = aggregates[aggregates["statistic"] == "probability_of_improvement"]
+    assert set(zip(poi["schedule"], poi["versus"], strict=True)) == {("cosine", "constant"), ("kl-adaptive", "constant")}
+    last100 = poi[poi["metric"] == "last100"].set_index("schedule")["estimate"]
+    assert last100["cosine"] == pytest.approx(1.0) and last100["kl-adaptive"] == pytest.approx(0.0)  # 5 apart, seeds 0-2
+    assert set(aggregates[aggregates["statistic"] == "iqm"]["schedule"]) == set(bases)
+    cells = pd.read_csv(written["csv"])
+    assert set(cells[cells["group"] == "schedules/jax"]["schedule"]) == set(bases)
+    for name in ("learning_curves", "clipping", "iqm", "improvement"):
+        assert (written["figures"] / f"schedules_jax_{name}.png").stat().st_size > 1000
+    names = ["constant", "linear", "exponential", "exponential-0.95", "exponential-0.999", "cosine", "step",
+             "kl-adaptive", "linear-to-0.1"]  # fmt: skip
+    colors = schedule_colors(names)
+    assert len(set(colors.values())) == len(names) and colors["constant"] == schedule_colors(["constant"])["constant"]

@@ -17,7 +17,7 @@ interval plot, which needs pyplot, is drawn with interactive mode off and closed
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -40,19 +40,25 @@ SCHEDULE_COLORS: dict[str, str] = {  # Okabe-Ito, readable by color-blind reader
     "exponential": "#009E73",
     "unknown": "#7F7F7F",
 }
-_EXTRA_COLORS = ("#CC79A7", "#D55E00", "#56B4E9", "#F0E442", "#000000")
+# the rest of Okabe-Ito, then matplotlib's tab10 colors that differ from those; cycled beyond twelve
+_EXTRA_COLORS = (
+    "#CC79A7", "#D55E00", "#56B4E9", "#F0E442", "#000000",
+    "#9467BD", "#8C564B", "#BCBD22", "#17BECF", "#D62728", "#2CA02C", "#E377C2",
+)  # fmt: skip
 GRID_POINTS = 100
 FIGURE_FORMATS: tuple[str, ...] = ("png", "svg")
 
 
-def schedule_color(schedule: str) -> str:
-    """The color of a schedule: fixed for the paper's three, stable for any other name.
+def schedule_colors(schedules: Iterable[str]) -> dict[str, str]:
+    """A color per schedule of one figure: fixed for the paper's three, and for any other names the
+    next unused colors in ``schedule_order``, so no two of a figure share one (up to twelve others).
 
-    :param schedule: the schedule name.
+    :param schedules: the schedule names the figure shows (of the whole group, so that its figures agree).
     """
-    if schedule in SCHEDULE_COLORS:
-        return SCHEDULE_COLORS[schedule]
-    return _EXTRA_COLORS[sum(map(ord, schedule)) % len(_EXTRA_COLORS)]
+    ordered = schedule_order(set(schedules))
+    others = [name for name in ordered if name not in SCHEDULE_COLORS]
+    colors = {name: _EXTRA_COLORS[i % len(_EXTRA_COLORS)] for i, name in enumerate(others)}
+    return {name: SCHEDULE_COLORS.get(name) or colors[name] for name in ordered}
 
 
 def _agg_figure(width: float, height: float) -> Figure:
@@ -61,9 +67,8 @@ def _agg_figure(width: float, height: float) -> Figure:
     return fig
 
 
-def _band(ax: Axes, x: np.ndarray, matrix: np.ndarray, schedule: str) -> None:
+def _band(ax: Axes, x: np.ndarray, matrix: np.ndarray, schedule: str, color: str) -> None:
     mean, low, high = columnwise_mean_ci(matrix)
-    color = schedule_color(schedule)
     ax.plot(x, mean, color=color, label=f"{schedule} (n={matrix.shape[0]})", linewidth=1.6)
     if not np.isnan(low).all():
         ax.fill_between(x, low, high, color=color, alpha=0.2, linewidth=0)
@@ -73,12 +78,12 @@ def _last100_curve(run: Run, grid: np.ndarray) -> np.ndarray:
     return last_episodes_mean_at(run.episodes["r"], run.episodes["timestep"], grid)
 
 
-def _mean_curve(ax: Axes, runs: Sequence[Run], grid: np.ndarray, schedule: str) -> None:
+def _mean_curve(ax: Axes, runs: Sequence[Run], grid: np.ndarray, schedule: str, color: str) -> None:
     """The mean last-100 curve of ``runs`` with its 95% band, where every run has finished an episode."""
     matrix = np.stack([_last100_curve(run, grid) for run in runs])
     drawn = ~np.isnan(matrix).any(axis=0)
     if drawn.any():
-        _band(ax, grid[drawn], matrix[:, drawn], schedule)
+        _band(ax, grid[drawn], matrix[:, drawn], schedule, color)
 
 
 def _label_curve_axes(ax: Axes, title: str) -> None:
@@ -100,6 +105,7 @@ def learning_curves_figure(runs: Sequence[Run], title: str, points: int = GRID_P
     :param points: grid points per curve.
     """
     tasks = task_order({run.env_id for run in runs})
+    colors = schedule_colors(run.schedule for run in runs)
     columns = min(len(tasks), 3)
     rows = int(np.ceil(len(tasks) / columns))
     fig = _agg_figure(4.2 * columns, 3.2 * rows)
@@ -108,7 +114,7 @@ def learning_curves_figure(runs: Sequence[Run], title: str, points: int = GRID_P
         task_runs = [run for run in runs if run.env_id == task]
         grid = np.linspace(0, max(run.total_timesteps for run in task_runs), points + 1)[1:]
         for schedule in schedule_order({run.schedule for run in task_runs}):
-            _mean_curve(ax, [run for run in task_runs if run.schedule == schedule], grid, schedule)
+            _mean_curve(ax, [run for run in task_runs if run.schedule == schedule], grid, schedule, colors[schedule])
         _label_curve_axes(ax, task)
     for ax in list(axes.flat)[len(tasks) :]:
         ax.set_visible(False)
@@ -132,13 +138,14 @@ def authors_figure(runs: Sequence[Run], authors: Sequence[Run], title: str, poin
     :param points: grid points per curve.
     """
     schedules = schedule_order({run.schedule for run in [*runs, *authors]})
+    colors = schedule_colors(schedules)
     grid = np.linspace(0, max(run.total_timesteps for run in [*runs, *authors]), points + 1)[1:]
     fig = _agg_figure(4.2 * len(schedules), 3.4)
     axes = fig.subplots(1, len(schedules), squeeze=False, sharey=True)
     for ax, schedule in zip(axes.flat, schedules, strict=True):
         ours = [run for run in runs if run.schedule == schedule]
         if ours:
-            _mean_curve(ax, ours, grid, schedule)
+            _mean_curve(ax, ours, grid, schedule, colors[schedule])
         theirs = [run for run in authors if run.schedule == schedule]
         for run, linestyle in zip(theirs, itertools.cycle(AUTHORS_LINESTYLES), strict=False):
             curve = _last100_curve(run, grid)
@@ -162,6 +169,7 @@ def clipping_figure(runs: Sequence[Run], title: str, points: int = GRID_POINTS) 
     if not with_updates:
         return None
     tasks = task_order({run.env_id for run in with_updates})
+    colors = schedule_colors(run.schedule for run in with_updates)
     fig = _agg_figure(4.2 * len(tasks), 6.4)
     axes = fig.subplots(2, len(tasks), squeeze=False)
     grid = np.linspace(0, 1, points + 1)
@@ -181,7 +189,7 @@ def clipping_figure(runs: Sequence[Run], title: str, points: int = GRID_POINTS) 
                 matrix = np.stack(curves)
                 drawn = ~np.isnan(matrix).any(axis=0)
                 if drawn.any():
-                    _band(ax, grid[drawn], matrix[:, drawn], schedule)
+                    _band(ax, grid[drawn], matrix[:, drawn], schedule, colors[schedule])
             ax.set_title(f"{task}: {quantity.replace('_', ' ')}")
             ax.set_xlabel("fraction of training done")
             ax.set_ylabel(quantity.replace("_", " "))
@@ -216,7 +224,7 @@ def iqm_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
             intervals,
             metric_names=[metric(name).label.replace(": ", ":\n") for name in metric_names],
             algorithms=schedules,
-            colors={s: schedule_color(s) for s in schedules},
+            colors=schedule_colors(schedules),
             xlabel="IQM of min-max normalized score",
             subfigure_width=3.6,
             row_height=0.6,
@@ -240,6 +248,7 @@ def improvement_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
     """
     poi = aggregates[aggregates["statistic"] == "probability_of_improvement"]
     metric_names = list(dict.fromkeys(poi["metric"]))
+    colors = schedule_colors(aggregates["schedule"])  # the IQM figure's schedules: the same colors
     if not metric_names:
         return None
     fig = _agg_figure(6.0, 1.9 * len(metric_names))
@@ -253,7 +262,7 @@ def improvement_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
             estimates,
             intervals,
             ax=ax,
-            colors=[schedule_color(s) for s in rows["schedule"]],
+            colors=[colors[s] for s in rows["schedule"]],
             xticks=[0.0, 0.25, 0.5, 0.75, 1.0],
             ticklabelsize="small",
             labelsize="small",
