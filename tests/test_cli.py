@@ -32,8 +32,8 @@ def test_list_shows_every_schedule_type_with_its_parameters(capsys) -> None:
     text = capsys.readouterr().out
     types = text[text.index("schedule types") :].splitlines()[1:]
     assert [line.strip().partition("(")[0] for line in types[::2]] == list(SCHEDULE_TYPES)
-    assert "  step(initial, at=[0.5], values=[0.1])" in types
-    assert types[types.index("  step(initial, at=[0.5], values=[0.1])") + 1].startswith("      Piecewise constant: initial")
+    step = types.index("  step(initial, at=[0.5], values=[0.1])")
+    assert types[step + 1].startswith("      Piecewise constant: initial")
 
 
 def test_list_names_each_suites_tasks_and_schedules(capsys) -> None:

@@ -34,6 +34,7 @@ def test_smoke(tmp_path, env_id, engine) -> None:
     assert rundir.read_result(directory)["status"] == "done"
     updates = rundir.read_updates(directory)
     assert list(updates["timestep"]) == [64, 128]
-    assert list(updates["clip_range"]) == pytest.approx([spec.clip_schedule()(p) for p in updates["progress_remaining"]])
+    schedule = spec.clip_schedule()
+    assert list(updates["clip_range"]) == pytest.approx([schedule(p) for p in updates["progress_remaining"]])
     assert len(rundir.read_evaluations(directory)) == 1
     assert (directory / rundir.MODEL_FILE).exists() and (directory / rundir.VECNORMALIZE_FILE).exists()

@@ -556,9 +556,10 @@ def test_the_report_compares_whatever_schedules_the_runs_have_with_constant(tmp_
     written = build_report(tmp_path, tmp_path / "report")
     aggregates = pd.read_csv(written["aggregates_csv"])
     poi = aggregates[aggregates["statistic"] == "probability_of_improvement"]
-    assert set(zip(poi["schedule"], poi["versus"], strict=True)) == {("cosine", "constant"), ("kl-adaptive", "constant")}
+    pairs = set(zip(poi["schedule"], poi["versus"], strict=True))
+    assert pairs == {("cosine", "constant"), ("kl-adaptive", "constant")}
     last100 = poi[poi["metric"] == "last100"].set_index("schedule")["estimate"]
-    assert last100["cosine"] == pytest.approx(1.0) and last100["kl-adaptive"] == pytest.approx(0.0)  # 5 apart, seeds 0-2
+    assert last100["cosine"] == pytest.approx(1.0) and last100["kl-adaptive"] == pytest.approx(0.0)  # 5 apart
     assert set(aggregates[aggregates["statistic"] == "iqm"]["schedule"]) == set(bases)
     cells = pd.read_csv(written["csv"])
     assert set(cells[cells["group"] == "schedules/jax"]["schedule"]) == set(bases)

@@ -4,7 +4,8 @@
 is added through callbacks, so the algorithm is SB3's own, untouched:
 
 * ``UpdateLog`` writes one ``updates.csv`` row per PPO update from the values SB3's ``train()``
-  records (``train/clip_range``, ``train/clip_fraction``, ...), read before the logger is dumped.
+  records (``train/clip_range``, ``train/clip_fraction``, ...), read before the logger is dumped
+  (``AfterEachUpdate``, the base of ``KLAdaptiveCallback`` too).
   It also writes the last update, which SB3's own logger never dumps (``learn`` dumps before
   ``train``, so the final update's values are left in the logger when training ends).
 * ``KLAdaptiveCallback`` moves a ``kl-adaptive`` clip range after each update by the KL it measured.
@@ -96,11 +97,39 @@ def save_model(model: PPO, run_dir: Path) -> None:
         vec_normalize.save(str(Path(run_dir) / rundir.VECNORMALIZE_FILE))
 
 
-class UpdateLog(BaseCallback):
-    """Writes one ``updates.csv`` row per PPO update, the last one included.
+class AfterEachUpdate(BaseCallback):
+    """Calls ``after_update()`` once per PPO update, the last one included, while the logger still
+    holds that update's ``train/*`` values.
 
-    SB3 records ``train/*`` values in ``train()``; the next rollout starts (or training ends) before
-    the logger is dumped, so those values are read there.
+    SB3 records them in ``train()``; the next rollout starts (or training ends) before the logger is
+    dumped, so they are read there.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._seen_gradient_steps = 0
+
+    def _on_rollout_start(self) -> None:
+        self._after_update_if_new()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        self._after_update_if_new()
+
+    def _after_update_if_new(self) -> None:
+        if self.model._n_updates == self._seen_gradient_steps:  # no train() since the last call
+            return
+        self._seen_gradient_steps = self.model._n_updates
+        self.after_update()
+
+    def after_update(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class UpdateLog(AfterEachUpdate):
+    """Writes one ``updates.csv`` row per PPO update, the last one included.
 
     :param writer: the run directory's writer (``rundir.start``).
     :param progress: called with each row (plus ``total_timesteps`` and ``last100``), or None.
@@ -112,25 +141,12 @@ class UpdateLog(BaseCallback):
         self.total_timesteps = total_timesteps
         self.progress = progress
         self.updates_logged = 0
-        self._seen_gradient_steps = 0
         self._start_time = 0.0
 
     def _on_training_start(self) -> None:
         self._start_time = time.time()
 
-    def _on_rollout_start(self) -> None:
-        self._log_update_if_new()
-
-    def _on_step(self) -> bool:
-        return True
-
-    def _on_training_end(self) -> None:
-        self._log_update_if_new()
-
-    def _log_update_if_new(self) -> None:
-        if self.model._n_updates == self._seen_gradient_steps:  # no train() since the last row
-            return
-        self._seen_gradient_steps = self.model._n_updates
+    def after_update(self) -> None:
         self.updates_logged += 1
         values = self.model.logger.name_to_value
         elapsed = max(time.time() - self._start_time, 1e-9)
@@ -155,32 +171,13 @@ class UpdateLog(BaseCallback):
             self.progress({**row, "total_timesteps": self.total_timesteps, "last100": last100})
 
 
-class KLAdaptiveCallback(BaseCallback):
+class KLAdaptiveCallback(AfterEachUpdate):
     """kl-adaptive in SB3: after each update the model's clip schedule becomes the ``KLAdaptiveClip`` of
     the next value (``KLAdaptiveClip.next`` of the clip range and ``train/approx_kl`` that update
     logged), so the next ``train()`` clips with it and ``model.zip`` stores where it got to.
-
-    Like ``UpdateLog`` it reads the logger when the next rollout starts (or training ends), before
-    ``learn`` dumps it.
     """
 
-    def __init__(self) -> None:
-        super().__init__()
-        self._seen_gradient_steps = 0
-
-    def _on_rollout_start(self) -> None:
-        self._adapt_if_new()
-
-    def _on_step(self) -> bool:
-        return True
-
-    def _on_training_end(self) -> None:
-        self._adapt_if_new()
-
-    def _adapt_if_new(self) -> None:
-        if self.model._n_updates == self._seen_gradient_steps:  # no train() since the last change
-            return
-        self._seen_gradient_steps = self.model._n_updates
+    def after_update(self) -> None:
         schedule = getattr(self.model.clip_range, "value_schedule", self.model.clip_range)  # SB3's FloatSchedule
         values = self.model.logger.name_to_value
         following = schedule.next(float(values["train/clip_range"]), float(values["train/approx_kl"]))
