@@ -167,6 +167,7 @@ def schedule_value(s: ScheduleParams, progress_remaining: jax.Array) -> jax.Arra
     p = progress_remaining
     done = jnp.clip(1.0 - p, 0.0, 1.0)
     end = s.alpha**100.0  # exponential-final's shape runs from 1 to 0 between alpha^0 and alpha^100
+    span = jnp.where(end < 1.0, 1.0 - end, 1.0)  # alpha < 1 for it; other kinds have alpha 1: no 0 / 0 anywhere
     steps_passed = jnp.sum((1.0 - p) >= s.at)
     return jnp.select(
         [s.kind == k for k in range(len(SCHEDULE_KINDS))],
@@ -174,7 +175,7 @@ def schedule_value(s: ScheduleParams, progress_remaining: jax.Array) -> jax.Arra
             s.initial,  # constant
             s.final + (s.initial - s.final) * jnp.maximum(p, 0.0),  # linear (paper eq. 5 when final = 0)
             jnp.maximum(s.alpha ** (100.0 * (1.0 - p)) * s.initial, 0.0),  # exponential (paper eq. 6)
-            s.final + (s.initial - s.final) * (s.alpha ** (100.0 * done) - end) / (1.0 - end),  # exponential-final
+            s.final + (s.initial - s.final) * (s.alpha ** (100.0 * done) - end) / span,  # exponential-final
             s.final + (s.initial - s.final) * 0.5 * (1.0 + jnp.cos(jnp.pi * done)),  # cosine (SGDR eq. 5)
             jnp.where(steps_passed == 0, s.initial, s.values[jnp.maximum(steps_passed - 1, 0)]),  # step
             s.initial,  # kl-adaptive: the first update's value
