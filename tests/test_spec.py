@@ -1,5 +1,6 @@
 """Suites: the paper's hyperparameters as setup.md lists them, expansion, and errors that name the field."""
 
+import re
 import textwrap
 
 import pytest
@@ -162,7 +163,7 @@ def test_suite_file(tmp_path) -> None:
         (("n_envs: 2", "n_envz: 2"), "suite.yaml: tasks.CartPole-v1.n_envz: unknown field"),
         (("n_envs: 2", "n_envs: two"), "tasks.CartPole-v1.n_envs: Input should be a valid integer"),
         (("CartPole-v1", "CartPol-v1"), "unknown Gymnasium environment 'CartPol-v1'; did you mean CartPole-v1"),
-        (("{type: linear}", "{type: cosine}"), "tasks.CartPole-v1.clip_range: type: expected one of"),
+        (("{type: linear}", "{type: sine}"), "tasks.CartPole-v1.clip_range: type: expected one of"),
         (("name: mine", "nam: mine"), "suite.yaml.nam: unknown field"),
         (("clip_range_initial: 0.2, ", ""), "clip_range_initial: missing"),
         (("tasks:", "tasks: [\n"), "not valid YAML"),
@@ -181,3 +182,37 @@ def test_unknown_suite_and_selection() -> None:
         load_suite("paper").expand(schedules=["cosine"])
     with pytest.raises(SpecError, match="unknown schedule 'cosine'"):
         load_suite("paper").spec("CartPole-v1", "cosine", 0)
+
+
+@pytest.mark.parametrize(
+    ("schedule", "message"),
+    [
+        ("{type: step, at: [0.5, 0.2], values: [0.1, 0.05]}", "tasks.CartPole-v1.clip_range: at: expected increasing"),
+        ("{type: cosine, final: -0.1}", "tasks.CartPole-v1.clip_range: final: expected a value >= 0"),
+        ("{type: kl-adaptive, factor: 0.5}", "tasks.CartPole-v1.clip_range: factor: expected a value > 1"),
+        ("{type: exponential, alpha: 0.95, final: x}", "tasks.CartPole-v1.clip_range: final: expected a finite number"),
+    ],
+)
+def test_a_new_schedule_s_bad_field_is_named_when_the_suite_loads(tmp_path, schedule, message) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(f"name: bad\nextends: paper\nschedules:\n  mine: {schedule}\n")
+    with pytest.raises(SpecError, match=re.escape(message)):
+        load_suite(path)
+
+
+def test_the_schedules_suite_is_paper_modern_with_nine_schedules() -> None:
+    from clipdecay.engines.jax import check_spec
+
+    suite, modern = load_suite("schedules"), load_suite("paper-modern")
+    assert suite.engine == "jax" and suite.seeds == 10 and suite.tasks == ("CartPole-v1", "Acrobot-v1", "Pendulum-v0")
+    assert suite.schedules == (
+        "constant", "linear", "exponential", "exponential-0.95", "exponential-0.999",
+        "cosine", "step", "kl-adaptive", "linear-to-0.1",
+    )  # fmt: skip
+    for env_id in suite.tasks:  # the paper's settings: only the schedule differs from paper-modern's linear
+        ours = suite.spec(env_id, "linear-to-0.1", 0).to_json()
+        theirs = modern.spec(env_id, "linear", 0).to_json()
+        differing = {key for key in ours if ours[key] != theirs[key]}
+        assert differing == {"suite", "engine", "schedule", "clip_range"}
+    for spec in suite.expand(seeds=[0]):
+        check_spec(spec)  # every cell runs on the jax engine
