@@ -6,7 +6,6 @@ from clipdecay import rundir
 from clipdecay.engines import get_check_spec, get_train
 from clipdecay.spec import load_suite
 
-pytest.importorskip("mujoco", reason="the mujoco suite needs `pip install 'clipdecay[mujoco]'`")
 
 TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]
 TINY = {"n_steps": 64, "batch_size": 32, "n_epochs": 2, "total_timesteps": 128, "eval_freq": 128, "eval_episodes": 1}
