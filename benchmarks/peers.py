@@ -225,7 +225,9 @@ def _child_sbx(spec: dict[str, Any], members: int) -> dict[str, Any]:
     if members != 1:
         raise SystemExit("sbx trains one run per process: no group")
 
-    class TimeoutsAsTerminal(VecEnvWrapper):  # clipdecay.envs.TimeoutsAsTerminal: the paper's cut
+    # a copy of clipdecay.engines.vec_env.TimeoutsAsTerminal (the paper's cut): this child runs in the
+    # peer's own venv, which has no clipdecay to import it from
+    class TimeoutsAsTerminal(VecEnvWrapper):
         def reset(self) -> Any:
             return self.venv.reset()
 
