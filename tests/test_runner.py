@@ -1,6 +1,7 @@
 """The grid runner: local worker processes and Ray, resume, failure isolation, kills, node loss."""
 
 import contextlib
+import json
 import signal
 import subprocess
 import sys
@@ -8,6 +9,7 @@ import threading
 import time
 from pathlib import Path
 
+import pandas as pd
 import psutil
 import pytest
 import ray
@@ -317,18 +319,120 @@ def test_ray_two_node_cluster_survives_losing_a_worker_node(tmp_path, local_grid
         assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(reference_out))
 
 
+# --- jobs: groups, their parts, host-stepped specs ---------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("members", "slots", "parts"),
+    [
+        ([30], 1, [[30]]),
+        ([30], 2, [[15, 15]]),
+        ([30], 3, [[10, 10, 10]]),
+        ([7], 2, [[4, 3]]),  # balanced: sizes differ by at most one, the larger first
+        ([7], 3, [[3, 2, 2]]),
+        ([3], 2, [[3]]),  # never parts of one spec (runner.MIN_PART)
+        ([5], 8, [[3, 2]]),
+        ([2, 6], 4, [[2], [2, 2, 2]]),
+        ([30, 30], 2, [[30], [30]]),  # as many groups as workers: nothing is cut
+        ([30, 30], 3, [[15, 15], [30]]),  # equal groups: the first is cut
+        ([30, 10], 3, [[15, 15], [10]]),
+        ([30, 10], 4, [[10, 10, 10], [10]]),
+        ([1, 5], 3, [[1], [3, 2]]),  # a group of one cannot be cut, the other is
+        ([4], 0, [[4]]),  # the single-spec jobs took every worker
+        ([], 2, []),
+    ],
+)
+def test_groups_are_cut_into_balanced_parts_until_every_worker_has_one(members, slots, parts) -> None:
+    assert runner.part_sizes(members, slots) == parts
+
+
+def test_the_part_to_cut_is_the_one_with_the_most_env_steps() -> None:
+    assert runner.part_sizes([10, 10], 3, steps=[100_000, 1_000_000]) == [[10], [5, 5]]
+    assert runner.part_sizes([10, 4], 3, steps=[100_000, 1_000_000]) == [[10], [2, 2]]
+
+
+def test_a_one_task_jax_grid_is_planned_as_one_contiguous_part_per_worker(tmp_path) -> None:
+    specs = load_suite("quick").expand(schedules=["constant", "linear"], seeds=[0, 1, 2], overrides=TINY, engine="jax")
+    for workers, sizes in ((1, [6]), (2, [3, 3]), (3, [2, 2, 2]), (9, [2, 2, 2])):
+        jobs, skipped = runner.plan(specs, tmp_path, workers=workers)
+        assert not skipped and [len(job.specs) for job in jobs] == sizes
+        assert [spec for job in jobs for spec in job.specs] == specs  # contiguous, in the grid's order
+        assert [job.run_dirs for job in jobs] == [tuple(spec.run_dir(tmp_path) for spec in job.specs) for job in jobs]
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.filterwarnings("ignore:.*CartPole-v0 is out of date")  # v0: a discrete env that is not JAX
+def test_host_stepped_jax_specs_are_one_job_each(tmp_path) -> None:
+    """A group on a host-stepped env would train its members one after another: each is a job, so
+    that the workers run them side by side; the grid's JAX-env specs are still one group."""
+    suite = load_suite("quick")
+    schedules = ["constant", "linear"]
+    host = [suite.spec("CartPole-v0", schedule, seed, TINY, engine="jax") for schedule in schedules for seed in (0, 1)]
+    compiled = suite.expand(schedules=schedules, seeds=[0, 1], overrides=TINY, engine="jax")
+    jobs, _ = runner.plan([*compiled, *host], tmp_path, workers=2)
+    assert [job.specs for job in jobs] == [(spec,) for spec in host] + [tuple(compiled)]
+    line = runner.describe_plan(jobs, 2)
+    assert line == "plan: 8 runs to train as 5 jobs, 2 at a time; groups: CartPole-v1 (jax) 4"
+
+
+def same_run(a: Path, b: Path) -> None:
+    """Two run directories of the same spec hold the same run: every number but times and speeds."""
+    for read, timed in ((rundir.read_monitor, "t"), (rundir.read_updates, "fps")):
+        pd.testing.assert_frame_equal(read(a).drop(columns=timed), read(b).drop(columns=timed))
+    pd.testing.assert_frame_equal(rundir.read_evaluations(a), rundir.read_evaluations(b))
+    untimed = [{k: v for k, v in rundir.read_result(d).items() if k != "wall_seconds"} for d in (a, b)]
+    assert untimed[0] == untimed[1] and rundir.read_spec(a) == rundir.read_spec(b)
+
+
 @pytest.mark.slow
-def test_a_jax_grid_trains_each_task_as_one_batched_group(tmp_path) -> None:
+def test_a_one_task_jax_grid_split_over_two_workers_gives_the_runs_of_one_group(tmp_path) -> None:
     specs = load_suite("quick").expand(schedules=["constant", "linear"], seeds=[0, 1], overrides=TINY, engine="jax")
-    jobs, skipped = runner.plan(specs, tmp_path)
-    assert not skipped and [len(job.specs) for job in jobs] == [4]  # seeds x schedules of the task: one program
-    summary = runner.run_grid(specs, tmp_path, workers=2, quiet=True)
-    assert summary.exit_code == 0 and sorted(summary.done) == sorted(spec.run_dir(tmp_path) for spec in specs)
+    jobs: dict[str, list] = {}
+    whole, split = tmp_path / "workers1", tmp_path / "workers2"
+    for out, workers in ((whole, 1), (split, 2)):
+        watch = lambda planned, out=out: jobs.update({out: planned})  # noqa: E731
+        summary = runner.run_grid(specs, out, workers=workers, quiet=True, on_start=watch)
+        assert summary.exit_code == 0 and sorted(summary.done) == sorted(spec.run_dir(out) for spec in specs)
+    assert [job.specs for job in jobs[whole]] == [tuple(specs)]  # one program of 4 members
+    assert [job.specs for job in jobs[split]] == [tuple(specs[:2]), tuple(specs[2:])]  # two of 2
     for spec in specs:
-        directory = spec.run_dir(tmp_path)
+        directory = spec.run_dir(split)
         assert rundir.read_spec(directory) == spec.to_json() and "/jax/" in str(directory)
         assert len(rundir.read_updates(directory)) == 8 and len(rundir.read_evaluations(directory)) == 2 * 2
-    assert len({tuple(returns(spec.run_dir(tmp_path))) for spec in specs}) == len(specs)
+        same_run(directory, spec.run_dir(whole))
+    assert len({tuple(returns(spec.run_dir(split))) for spec in specs}) == len(specs)
+
+    # resume: the groups are formed from the pending runs (3 of them: one part, none of one spec)
+    for spec in specs[1:]:
+        (spec.run_dir(split) / rundir.RESULT_FILE).unlink()
+    summary = runner.run_grid(specs, split, workers=2, quiet=True, on_start=lambda j: jobs.update(resumed=j))
+    assert summary.exit_code == 0 and summary.skipped == [specs[0].run_dir(split)]
+    assert [job.specs for job in jobs["resumed"]] == [tuple(specs[1:])]
+    for spec in specs:
+        same_run(spec.run_dir(split), spec.run_dir(whole))
+
+
+def monitor_start(run_dir: Path) -> float:
+    """When a run's env was made: ``t_start`` in the first line of its ``monitor.csv`` (SB3's header)."""
+    with open(run_dir / rundir.MONITOR_FILE) as monitor:
+        return json.loads(monitor.readline().lstrip("#"))["t_start"]
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:.*CartPole-v0 is out of date")
+def test_host_stepped_jax_runs_train_side_by_side(tmp_path) -> None:
+    suite = load_suite("quick")
+    specs = [suite.spec("CartPole-v0", "constant", seed, TINY, engine="jax") for seed in (0, 1)]
+    jobs: list = []
+    summary = runner.run_grid(specs, tmp_path, workers=2, quiet=True, on_start=jobs.extend)
+    assert summary.exit_code == 0 and sorted(summary.done) == sorted(spec.run_dir(tmp_path) for spec in specs)
+    assert [job.specs for job in jobs] == [(spec,) for spec in specs]
+    a, b = (spec.run_dir(tmp_path) for spec in specs)
+    ended = {d: (d / rundir.RESULT_FILE).stat().st_mtime for d in (a, b)}
+    # each env was made before the other run ended: in a group, b's env would be made after a's end
+    assert monitor_start(a) < ended[b] and monitor_start(b) < ended[a]
+    for spec in specs:
+        assert len(rundir.read_updates(spec.run_dir(tmp_path))) == 8
 
 
 @pytest.mark.slow

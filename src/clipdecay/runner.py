@@ -5,9 +5,12 @@
 1. **Plan.** Every spec and run directory is checked before any work starts: a spec its engine
    cannot run is an error naming the field (the engine's ``check_spec``); a directory (``rundir.status``)
    that holds another spec is an error naming the fields; done runs are skipped; failed and
-   incomplete ones are redone from scratch. Runs become *jobs*: one spec each, or, for an engine
-   with ``train_group`` (the JAX engine), one job per group of specs that differ only in
-   ``engines.GROUP_VARYING_FIELDS`` (seed, schedule, clip_range), trained as one program.
+   incomplete ones are redone from scratch. The pending runs become *jobs*: one spec each, or, for
+   an engine with ``train_group`` (the JAX engine), one job per group of specs with the same
+   ``engines.group_key`` (equal but for seed, schedule and clip_range), trained as one program; a
+   spec its engine cannot batch (``can_batch``: the jax engine's host-stepped envs) is a job of its
+   own. When there are fewer jobs than workers, groups are cut into contiguous parts so that every
+   worker has one (``part_sizes``).
 2. **Execute.** ``local``: one fresh worker process per job (forked from a fork server that has
    imported torch and SB3, never from a process that trained), at most ``workers`` at a time. A process per job isolates
    everything: a run that raises writes ``status: failed`` with its traceback; a process that dies
@@ -28,7 +31,6 @@ Ctrl-C (or SIGTERM) stops the grid: finished runs stay, interrupted ones are lef
 from __future__ import annotations
 
 import importlib
-import json
 import multiprocessing
 import multiprocessing.connection
 import signal
@@ -42,8 +44,8 @@ from pathlib import Path
 from typing import Any
 
 from clipdecay import rundir
-from clipdecay.engines import GROUP_VARYING_FIELDS, get_check_spec, get_train, get_train_group
-from clipdecay.spec import RunSpec
+from clipdecay.engines import get_check_spec, get_train, get_train_group, group_key
+from clipdecay.spec import RunSpec, counted
 
 EXECUTORS = ("local", "ray")
 RAY_MAX_RETRIES = 3
@@ -107,12 +109,21 @@ class GridSummary:
 # --- plan -----------------------------------------------------------------------------------------
 
 
-def plan(specs: Sequence[RunSpec], out: Path) -> tuple[list[Job], list[Path]]:
+def plan(specs: Sequence[RunSpec], out: Path, workers: int = 1) -> tuple[list[Job], list[Path]]:
     """The jobs still to run and the run directories already done, checked before any work.
 
     Raises ``ValueError`` naming the run and the field when a spec's engine cannot run it, and
     ``rundir.RunDirMismatch`` listing every directory that holds another spec; nothing is created.
+
+    :param workers: jobs the executor runs at once; groups are split until there are that many jobs
+        (``part_sizes``). 1 keeps every group whole.
     """
+    pending, skipped = _pending(specs, out)
+    return _jobs(pending, Path(out), workers), skipped
+
+
+def _pending(specs: Sequence[RunSpec], out: Path) -> tuple[list[RunSpec], list[Path]]:
+    """The specs not yet done and the run directories already done (``plan`` without the jobs)."""
     for spec in specs:
         try:
             get_check_spec(spec.engine)(spec)
@@ -134,25 +145,62 @@ def plan(specs: Sequence[RunSpec], out: Path) -> tuple[list[Job], list[Path]]:
             pending.append(spec)
     if mismatches:
         raise rundir.RunDirMismatch("\n".join(mismatches))
-    return _jobs(pending, out), skipped
+    return pending, skipped
 
 
-def _jobs(specs: Sequence[RunSpec], out: Path) -> list[Job]:
+def _jobs(specs: Sequence[RunSpec], out: Path, workers: int) -> list[Job]:
+    """Single-spec jobs in the order of ``specs``, then each group's parts (``part_sizes``), in order."""
     groups: dict[str, list[RunSpec]] = {}
     jobs: list[Job] = []
     for spec in specs:
-        if get_train_group(spec.engine) is None:
+        key = group_key(spec)
+        if key is None:
             jobs.append(Job((spec,), (spec.run_dir(out),)))
         else:
-            groups.setdefault(_group_key(spec), []).append(spec)
-    for members in groups.values():
-        jobs.append(Job(tuple(members), tuple(spec.run_dir(out) for spec in members)))
+            groups.setdefault(key, []).append(spec)
+    members = list(groups.values())
+    sizes = part_sizes([len(group) for group in members], workers - len(jobs), [g[0].total_timesteps for g in members])
+    for group, parts in zip(members, sizes, strict=True):
+        start = 0
+        for size in parts:
+            part = group[start : start + size]
+            start += size
+            jobs.append(Job(tuple(part), tuple(spec.run_dir(out) for spec in part)))
     return jobs
 
 
-def _group_key(spec: RunSpec) -> str:
-    fields = {k: v for k, v in spec.to_json().items() if k not in GROUP_VARYING_FIELDS}
-    return json.dumps(fields, sort_keys=True)
+MIN_PART = 2
+"""No group is cut into parts of fewer specs. A member's files are the same in any jax group of two or
+more (bit for bit, measured: CartPole-v1 members of groups of 2, 3, 7 and 15 against the same runs
+in a group of 30, Pendulum-v0 groups of 2 against 5), but a group of one rounds differently (after 8
+updates its parameters differ by 1e-7 to 4e-7 from the same member's in a group), so cutting off
+single specs would change their runs."""
+
+
+def part_sizes(members: Sequence[int], slots: int, steps: Sequence[int] | None = None) -> list[list[int]]:
+    """How groups are split over workers: the sizes of each group's contiguous parts, largest first.
+
+    Group ``i`` has ``members[i]`` specs of ``steps[i]`` env steps each (default: 1). While there are
+    fewer parts than ``slots``, the group whose largest part has the most env steps (the first one on
+    a tie) is cut into one more part, among the groups that can be without a part smaller than
+    ``MIN_PART``; a group of n specs in k parts has n mod k parts of ceil(n/k) specs, then parts of
+    floor(n/k). So with at least as many groups as slots nothing is cut; otherwise the longest part
+    is as short as it can be with that many parts. ``part_sizes([30], 2) == [[15, 15]]``,
+    ``part_sizes([30, 30], 3) == [[15, 15], [30]]``, ``part_sizes([3], 2) == [[3]]``.
+    """
+    steps = [1] * len(members) if steps is None else list(steps)
+    counts = [1] * len(members)
+
+    def largest(i: int) -> int:
+        return -(-members[i] // counts[i])  # ceil
+
+    while sum(counts) < slots:
+        cuttable = [i for i in range(len(members)) if (counts[i] + 1) * MIN_PART <= members[i]]
+        if not cuttable:
+            break
+        cut = max(cuttable, key=lambda i: (largest(i) * steps[i], -i))
+        counts[cut] += 1
+    return [[n // k + 1] * (n % k) + [n // k] * (k - n % k) for n, k in zip(members, counts, strict=True)]
 
 
 # --- one job, in whichever process runs it ----------------------------------------------------------
@@ -273,6 +321,10 @@ class GridProgress:
     def _show_counts(self) -> None:
         self._bar.set_postfix_str(f"runs {self.runs_finished}/{self.runs_total}, failed {self.failures}")
 
+    def write(self, line: str) -> None:
+        """Print ``line`` above the bar (also with ``quiet``)."""
+        self._bar.write(line)
+
     def close(self) -> None:
         self._bar.close()
 
@@ -308,7 +360,9 @@ def run_grid(
     :param out: the output root; run ``k`` goes to ``specs[k].run_dir(out)``.
     :param executor: ``local`` (worker processes on this machine) or ``ray``.
     :param workers: local: processes at a time (default: the number of cores); ray without
-        ``ray_address``: the CPUs of the local Ray instance started here (default: all cores).
+        ``ray_address``: the CPUs of the local Ray instance started here (default: all cores). The
+        grid's groups are split until every worker has a job (``plan``); on Ray the workers are the
+        cluster's CPUs when the grid starts, divided by the CPUs a job asks for (``torch_threads``).
     :param ray_address: a Ray cluster to join (``auto``: the one ``ray start`` made on this machine);
         None starts a local Ray instance for the grid.
     :param gym_packages: modules to import in every worker before training (custom Gymnasium ids).
@@ -320,19 +374,68 @@ def run_grid(
         raise ValueError(f"executor: expected one of {list(EXECUTORS)}, got {executor!r}")
     if workers is not None and workers <= 0:
         raise ValueError(f"workers: expected a positive number of processes, got {workers}")
-    jobs, skipped = plan(specs, out)
+    out = Path(out)
+    pending, skipped = _pending(specs, out)  # every check, before Ray starts or anything is created
     summary = GridSummary(skipped=list(skipped))
-    if on_start is not None:
-        on_start(jobs)
-    progress = GridProgress(jobs, len(skipped), quiet, on_progress)
-    try:
-        if executor == "local":
-            _run_local(jobs, workers or multiprocessing.cpu_count(), list(gym_packages), progress, summary)
-        else:
-            _run_ray(jobs, workers, ray_address, list(gym_packages), progress, summary)
-    finally:
-        progress.close()
+    session = _local_slots(workers) if executor == "local" else _ray_session(workers, ray_address)
+    with session as cpus:
+        # a local worker is one process, whatever its threads; a Ray job asks for torch_threads CPUs
+        threads = max((spec.torch_threads for spec in pending), default=1)
+        slots = cpus if executor == "local" else max(cpus // threads, 1)
+        jobs = _jobs(pending, out, slots)
+        if on_start is not None:
+            on_start(jobs)
+        progress = GridProgress(jobs, len(skipped), quiet, on_progress)
+        if jobs:
+            progress.write(describe_plan(jobs, slots))
+        try:
+            if executor == "local":
+                _run_local(jobs, slots, list(gym_packages), progress, summary)
+            else:
+                _run_ray(jobs, list(gym_packages), progress, summary)
+        finally:
+            progress.close()
     return summary
+
+
+def describe_plan(jobs: Sequence[Job], workers: int) -> str:
+    """One line: the runs to train, as how many jobs on how many workers, and how each group was cut."""
+    runs = sum(len(job.specs) for job in jobs)
+    line = f"plan: {counted(runs, 'run')} to train as {counted(len(jobs), 'job')}, {workers} at a time"
+    parts: dict[str, list[str]] = {}
+    for job in jobs:
+        if len(job.specs) > 1:
+            parts.setdefault(f"{job.specs[0].env_id} ({job.specs[0].engine})", []).append(str(len(job.specs)))
+    if parts:
+        line += "; groups: " + ", ".join(f"{task} {' + '.join(sizes)}" for task, sizes in parts.items())
+    return line
+
+
+@contextmanager
+def _local_slots(workers: int | None) -> Iterator[int]:
+    yield workers or multiprocessing.cpu_count()
+
+
+@contextmanager
+def _ray_session(workers: int | None, address: str | None) -> Iterator[int]:
+    """Ray for the grid: a new local instance (``workers`` CPUs) or the cluster at ``address``, unless
+    this process is connected already. Yields the cluster's CPUs; shuts down what it started."""
+    import ray
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(  # "local": always a new instance, never one an earlier process left running
+            address=address or "local",
+            num_cpus=workers if address is None else None,
+            include_dashboard=False,
+            log_to_driver=False,
+            configure_logging=False,
+        )
+    try:
+        yield int(ray.cluster_resources().get("CPU", 1))
+    finally:
+        if started_here:
+            ray.shutdown()
 
 
 def _run_local(
@@ -468,25 +571,8 @@ def write_returned_files(run_dir: Path, files: dict[str, bytes]) -> None:
         rundir.atomic_write_text(run_dir / rundir.RESULT_FILE, files[rundir.RESULT_FILE].decode())
 
 
-def _run_ray(
-    jobs: Sequence[Job],
-    workers: int | None,
-    address: str | None,
-    gym_packages: list[str],
-    progress: GridProgress,
-    summary: GridSummary,
-) -> None:
+def _run_ray(jobs: Sequence[Job], gym_packages: list[str], progress: GridProgress, summary: GridSummary) -> None:
     import ray
-
-    started_here = not ray.is_initialized()
-    if started_here:
-        ray.init(  # "local": always a new instance, never one an earlier process left running
-            address=address or "local",
-            num_cpus=workers if address is None else None,
-            include_dashboard=False,
-            log_to_driver=False,
-            configure_logging=False,
-        )
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
     task = ray.remote(ray_job)
@@ -521,6 +607,3 @@ def _run_ray(
         for ref in pending:
             ray.cancel(ref, force=True)
         summary.interrupted.extend(run_dir for _, job in pending.values() for run_dir in job.run_dirs)
-    finally:
-        if started_here:
-            ray.shutdown()

@@ -6,12 +6,15 @@ as it says, raised before anything is created (the CLI and the runner call it fi
 An engine may also offer ``train_group(specs, run_dirs, progress=None)``: a group of specs that differ
 only in ``GROUP_VARYING_FIELDS`` (seed, schedule and its clip_range), trained as one program, one run
 directory per member. The runner uses it when it exists (``get_train_group``) and otherwise calls
-``train`` once per spec.
+``train`` once per spec. Such an engine may also say, with ``can_batch(spec) -> bool``, that a spec
+gains nothing from a group (the jax engine's host-stepped envs, whose members would run one after
+another): ``group_key`` then gives it a job of its own, so that workers run such specs side by side.
 """
 
 from __future__ import annotations
 
 import importlib
+import json
 from collections.abc import Callable
 from typing import Any
 
@@ -54,3 +57,18 @@ def eval_every(spec: RunSpec) -> int:
 def get_train_group(engine: str) -> Callable[..., Any] | None:
     """The ``train_group`` function of ``engine``, or None when it trains one spec at a time."""
     return getattr(_engine_module(engine), "train_group", None)
+
+
+def group_key(spec: RunSpec) -> str | None:
+    """Specs with equal keys may be trained as one ``train_group`` program; None: ``spec`` trains alone.
+
+    None when the engine has no ``train_group`` or its ``can_batch(spec)`` is false (an engine without
+    ``can_batch`` batches every spec). Otherwise the key is every field but ``GROUP_VARYING_FIELDS``.
+    """
+    module = _engine_module(spec.engine)
+    if getattr(module, "train_group", None) is None:
+        return None
+    can_batch = getattr(module, "can_batch", None)
+    if can_batch is not None and not can_batch(spec):
+        return None
+    return json.dumps({k: v for k, v in spec.to_json().items() if k not in GROUP_VARYING_FIELDS}, sort_keys=True)

@@ -4,6 +4,6 @@
 ``adapters.py`` turns a RunSpec into ``ppo``'s data; ``files.py`` writes a run through ``rundir``.
 """
 
-from clipdecay.engines.jax.driver import check_spec, train, train_group
+from clipdecay.engines.jax.driver import can_batch, check_spec, train, train_group
 
-__all__ = ["check_spec", "train", "train_group"]
+__all__ = ["can_batch", "check_spec", "train", "train_group"]

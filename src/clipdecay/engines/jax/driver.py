@@ -4,7 +4,8 @@
   GAE and the whole update are one jitted call per update; a group of runs that differ only in seed
   and clip schedule is one ``jit(vmap(update))`` over its members.
 * Any other Gymnasium id (PyBullet, MuJoCo): ``host.py`` steps the SB3 vector env on the host with a
-  jitted policy step and the same jitted update; a group runs its members one after another.
+  jitted policy step and the same jitted update; a group runs its members one after another, so
+  ``can_batch`` is false for them and the runner gives each such spec a job of its own.
 
 A thin Python loop calls the jitted update and writes each update's rows and episodes as they come
 (docs/jax_engine.md: why not io_callback). ``train`` is ``train_group`` of one spec. At the end each run's
@@ -113,6 +114,15 @@ def check_group(specs: Sequence[RunSpec]) -> None:
         check_spec(spec)
 
 
+def can_batch(spec: RunSpec) -> bool:
+    """Whether ``train_group`` trains ``spec`` in one program with the group's other members: a JAX env.
+
+    A host-stepped spec (any other Gymnasium id) is trained by ``_train`` one member after another,
+    so a group gains nothing from it; ``engines.group_key`` reads this to give it a job of its own.
+    """
+    return is_jax_env(spec.env_id)
+
+
 # --- the public entry points --------------------------------------------------------------------
 
 
@@ -150,7 +160,8 @@ def train_group(specs: Sequence[RunSpec], run_dirs: Sequence[Path], progress: Pr
     Each member gets its complete run directory (its own spec.json and result.json). A member whose
     parameters or returns stop being finite is failed; the others go on and are done. An exception that
     stops the whole group writes failed results for the members without one and is raised again.
-    Host-stepped envs (not JAX) run their members one after another.
+    Host-stepped envs (not JAX, ``can_batch`` false) run their members one after another: the runner
+    never forms such a group (each spec is its own job), but a Python caller may pass one.
 
     :param specs: the members (``ValueError`` naming the field when they differ in anything else).
     :param run_dirs: one run directory per member, in the same order.
