@@ -384,32 +384,58 @@ def same_run(a: Path, b: Path) -> None:
     assert untimed[0] == untimed[1] and rundir.read_spec(a) == rundir.read_spec(b)
 
 
+def jax_grid():
+    """One task of the quick suite on the jax engine: 3 schedules x 2 seeds, one group of 6."""
+    return load_suite("quick").expand(seeds=[0, 1], overrides=TINY, engine="jax")
+
+
+@pytest.fixture(scope="module")
+def jax_one_worker(tmp_path_factory):
+    """The jax grid on one worker: one job, one program of its 6 members (the reference)."""
+    out, specs, jobs = tmp_path_factory.mktemp("jax1"), jax_grid(), []
+    summary = runner.run_grid(specs, out, workers=1, quiet=True, on_start=jobs.extend)
+    assert summary.exit_code == 0 and sorted(summary.done) == sorted(spec.run_dir(out) for spec in specs)
+    assert [job.specs for job in jobs] == [tuple(specs)]
+    return out
+
+
 @pytest.mark.slow
-def test_a_one_task_jax_grid_split_over_two_workers_gives_the_runs_of_one_group(tmp_path) -> None:
-    specs = load_suite("quick").expand(schedules=["constant", "linear"], seeds=[0, 1], overrides=TINY, engine="jax")
-    jobs: dict[str, list] = {}
-    whole, split = tmp_path / "workers1", tmp_path / "workers2"
-    for out, workers in ((whole, 1), (split, 2)):
-        watch = lambda planned, out=out: jobs.update({out: planned})  # noqa: E731
-        summary = runner.run_grid(specs, out, workers=workers, quiet=True, on_start=watch)
-        assert summary.exit_code == 0 and sorted(summary.done) == sorted(spec.run_dir(out) for spec in specs)
-    assert [job.specs for job in jobs[whole]] == [tuple(specs)]  # one program of 4 members
-    assert [job.specs for job in jobs[split]] == [tuple(specs[:2]), tuple(specs[2:])]  # two of 2
+def test_a_one_task_jax_grid_split_over_two_workers_gives_the_runs_of_one_group(tmp_path, jax_one_worker, capsys):
+    specs = jax_grid()
+    args = ["run", "quick", "--engine", "jax", "--seed-list", "0", "1", "--workers", "2", "--out", str(tmp_path)]
+    assert main([*args, "--quiet", *[arg for key, value in TINY.items() for arg in ("--set", f"{key}={value}")]]) == 0
+    output = capsys.readouterr().out
+    assert "plan: 6 runs to train as 2 jobs, 2 at a time; groups: CartPole-v1 (jax) 3 + 3" in output
+    assert "grid: 6 runs: 6 done, 0 failed, 0 skipped" in output
     for spec in specs:
-        directory = spec.run_dir(split)
+        directory = spec.run_dir(tmp_path)
         assert rundir.read_spec(directory) == spec.to_json() and "/jax/" in str(directory)
         assert len(rundir.read_updates(directory)) == 8 and len(rundir.read_evaluations(directory)) == 2 * 2
-        same_run(directory, spec.run_dir(whole))
-    assert len({tuple(returns(spec.run_dir(split))) for spec in specs}) == len(specs)
+        same_run(directory, spec.run_dir(jax_one_worker))
+    assert len({tuple(returns(spec.run_dir(tmp_path))) for spec in specs}) == len(specs)
 
-    # resume: the groups are formed from the pending runs (3 of them: one part, none of one spec)
-    for spec in specs[1:]:
-        (spec.run_dir(split) / rundir.RESULT_FILE).unlink()
-    summary = runner.run_grid(specs, split, workers=2, quiet=True, on_start=lambda j: jobs.update(resumed=j))
-    assert summary.exit_code == 0 and summary.skipped == [specs[0].run_dir(split)]
-    assert [job.specs for job in jobs["resumed"]] == [tuple(specs[1:])]
+    # resume: the groups are formed from the pending runs, 4 of them here: 2 + 2
+    for spec in specs[2:]:
+        (spec.run_dir(tmp_path) / rundir.RESULT_FILE).unlink()
+    jobs: list = []
+    summary = runner.run_grid(specs, tmp_path, workers=2, quiet=True, on_start=jobs.extend)
+    assert summary.exit_code == 0 and summary.skipped == [spec.run_dir(tmp_path) for spec in specs[:2]]
+    assert [job.specs for job in jobs] == [tuple(specs[2:4]), tuple(specs[4:])]
     for spec in specs:
-        same_run(spec.run_dir(split), spec.run_dir(whole))
+        same_run(spec.run_dir(tmp_path), spec.run_dir(jax_one_worker))
+
+
+@pytest.mark.slow
+def test_a_jax_grid_on_ray_is_split_over_its_cpus(tmp_path, jax_one_worker) -> None:
+    specs, jobs, seen = jax_grid(), [], []
+    summary = runner.run_grid(
+        specs, tmp_path, executor="ray", workers=2, quiet=True, on_start=jobs.extend, on_progress=seen.append
+    )
+    assert summary.exit_code == 0 and len(summary.done) == len(specs)
+    assert [job.specs for job in jobs] == [tuple(specs[:3]), tuple(specs[3:])]  # 2 CPUs, 1 each
+    assert seen[-1] == sum(spec.total_timesteps for spec in specs)
+    for spec in specs:
+        same_run(spec.run_dir(tmp_path), spec.run_dir(jax_one_worker))
 
 
 def monitor_start(run_dir: Path) -> float:
@@ -422,7 +448,8 @@ def monitor_start(run_dir: Path) -> float:
 @pytest.mark.filterwarnings("ignore:.*CartPole-v0 is out of date")
 def test_host_stepped_jax_runs_train_side_by_side(tmp_path) -> None:
     suite = load_suite("quick")
-    specs = [suite.spec("CartPole-v0", "constant", seed, TINY, engine="jax") for seed in (0, 1)]
+    task = {**TINY, "n_envs": 8, "n_steps": 32, "batch_size": 256}  # the suite's defaults for an id it lacks
+    specs = [suite.spec("CartPole-v0", "constant", seed, task, engine="jax") for seed in (0, 1)]
     jobs: list = []
     summary = runner.run_grid(specs, tmp_path, workers=2, quiet=True, on_start=jobs.extend)
     assert summary.exit_code == 0 and sorted(summary.done) == sorted(spec.run_dir(tmp_path) for spec in specs)
