@@ -1,6 +1,7 @@
 """The grid runner: local worker processes and Ray, resume, failure isolation, kills, node loss."""
 
 import contextlib
+import json
 import signal
 import subprocess
 import sys
@@ -8,6 +9,7 @@ import threading
 import time
 from pathlib import Path
 
+import pandas as pd
 import psutil
 import pytest
 import ray
@@ -317,18 +319,147 @@ def test_ray_two_node_cluster_survives_losing_a_worker_node(tmp_path, local_grid
         assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(reference_out))
 
 
+# --- jobs: groups, their parts, host-stepped specs ---------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("members", "slots", "parts"),
+    [
+        ([30], 1, [[30]]),
+        ([30], 2, [[15, 15]]),
+        ([30], 3, [[10, 10, 10]]),
+        ([7], 2, [[4, 3]]),  # balanced: sizes differ by at most one, the larger first
+        ([7], 3, [[3, 2, 2]]),
+        ([3], 2, [[3]]),  # never parts of one spec (runner.MIN_PART)
+        ([5], 8, [[3, 2]]),
+        ([2, 6], 4, [[2], [2, 2, 2]]),
+        ([30, 30], 2, [[30], [30]]),  # as many groups as workers: nothing is cut
+        ([30, 30], 3, [[15, 15], [30]]),  # equal groups: the first is cut
+        ([30, 10], 3, [[15, 15], [10]]),
+        ([30, 10], 4, [[10, 10, 10], [10]]),
+        ([1, 5], 3, [[1], [3, 2]]),  # a group of one cannot be cut, the other is
+        ([4], 0, [[4]]),  # the single-spec jobs took every worker
+        ([], 2, []),
+    ],
+)
+def test_groups_are_cut_into_balanced_parts_until_every_worker_has_one(members, slots, parts) -> None:
+    assert runner.part_sizes(members, slots) == parts
+
+
+def test_the_part_to_cut_is_the_one_with_the_most_env_steps() -> None:
+    assert runner.part_sizes([10, 10], 3, steps=[100_000, 1_000_000]) == [[10], [5, 5]]
+    assert runner.part_sizes([10, 4], 3, steps=[100_000, 1_000_000]) == [[10], [2, 2]]
+
+
+def test_a_one_task_jax_grid_is_planned_as_one_contiguous_part_per_worker(tmp_path) -> None:
+    specs = load_suite("quick").expand(schedules=["constant", "linear"], seeds=[0, 1, 2], overrides=TINY, engine="jax")
+    for workers, sizes in ((1, [6]), (2, [3, 3]), (3, [2, 2, 2]), (9, [2, 2, 2])):
+        jobs, skipped = runner.plan(specs, tmp_path, workers=workers)
+        assert not skipped and [len(job.specs) for job in jobs] == sizes
+        assert [spec for job in jobs for spec in job.specs] == specs  # contiguous, in the grid's order
+        assert [job.run_dirs for job in jobs] == [tuple(spec.run_dir(tmp_path) for spec in job.specs) for job in jobs]
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.filterwarnings("ignore:.*CartPole-v0 is out of date")  # v0: a discrete env that is not JAX
+def test_host_stepped_jax_specs_are_one_job_each(tmp_path) -> None:
+    """A group on a host-stepped env would train its members one after another: each is a job, so
+    that the workers run them side by side; the grid's JAX-env specs are still one group."""
+    suite = load_suite("quick")
+    schedules = ["constant", "linear"]
+    host = [suite.spec("CartPole-v0", schedule, seed, TINY, engine="jax") for schedule in schedules for seed in (0, 1)]
+    compiled = suite.expand(schedules=schedules, seeds=[0, 1], overrides=TINY, engine="jax")
+    jobs, _ = runner.plan([*compiled, *host], tmp_path, workers=2)
+    assert [job.specs for job in jobs] == [(spec,) for spec in host] + [tuple(compiled)]
+    line = runner.describe_plan(jobs, 2)
+    assert line == "plan: 8 runs to train as 5 jobs, 2 at a time; groups: CartPole-v1 (jax) 4"
+
+
+def same_run(a: Path, b: Path) -> None:
+    """Two run directories of the same spec hold the same run: every number but times and speeds."""
+    for read, timed in ((rundir.read_monitor, "t"), (rundir.read_updates, "fps")):
+        pd.testing.assert_frame_equal(read(a).drop(columns=timed), read(b).drop(columns=timed))
+    pd.testing.assert_frame_equal(rundir.read_evaluations(a), rundir.read_evaluations(b))
+    untimed = [{k: v for k, v in rundir.read_result(d).items() if k != "wall_seconds"} for d in (a, b)]
+    assert untimed[0] == untimed[1] and rundir.read_spec(a) == rundir.read_spec(b)
+
+
+def jax_grid():
+    """One task of the quick suite on the jax engine: 3 schedules x 2 seeds, one group of 6."""
+    return load_suite("quick").expand(seeds=[0, 1], overrides=TINY, engine="jax")
+
+
+@pytest.fixture(scope="module")
+def jax_one_worker(tmp_path_factory):
+    """The jax grid on one worker: one job, one program of its 6 members (the reference)."""
+    out, specs, jobs = tmp_path_factory.mktemp("jax1"), jax_grid(), []
+    summary = runner.run_grid(specs, out, workers=1, quiet=True, on_start=jobs.extend)
+    assert summary.exit_code == 0 and sorted(summary.done) == sorted(spec.run_dir(out) for spec in specs)
+    assert [job.specs for job in jobs] == [tuple(specs)]
+    return out
+
+
 @pytest.mark.slow
-def test_a_jax_grid_trains_each_task_as_one_batched_group(tmp_path) -> None:
-    specs = load_suite("quick").expand(schedules=["constant", "linear"], seeds=[0, 1], overrides=TINY, engine="jax")
-    jobs, skipped = runner.plan(specs, tmp_path)
-    assert not skipped and [len(job.specs) for job in jobs] == [4]  # seeds x schedules of the task: one program
-    summary = runner.run_grid(specs, tmp_path, workers=2, quiet=True)
-    assert summary.exit_code == 0 and sorted(summary.done) == sorted(spec.run_dir(tmp_path) for spec in specs)
+def test_a_one_task_jax_grid_split_over_two_workers_gives_the_runs_of_one_group(tmp_path, jax_one_worker, capsys):
+    specs = jax_grid()
+    args = ["run", "quick", "--engine", "jax", "--seed-list", "0", "1", "--workers", "2", "--out", str(tmp_path)]
+    assert main([*args, "--quiet", *[arg for key, value in TINY.items() for arg in ("--set", f"{key}={value}")]]) == 0
+    output = capsys.readouterr().out
+    assert "plan: 6 runs to train as 2 jobs, 2 at a time; groups: CartPole-v1 (jax) 3 + 3" in output
+    assert "grid: 6 runs: 6 done, 0 failed, 0 skipped" in output
     for spec in specs:
         directory = spec.run_dir(tmp_path)
         assert rundir.read_spec(directory) == spec.to_json() and "/jax/" in str(directory)
         assert len(rundir.read_updates(directory)) == 8 and len(rundir.read_evaluations(directory)) == 2 * 2
+        same_run(directory, spec.run_dir(jax_one_worker))
     assert len({tuple(returns(spec.run_dir(tmp_path))) for spec in specs}) == len(specs)
+
+    # resume: the groups are formed from the pending runs, 4 of them here: 2 + 2
+    for spec in specs[2:]:
+        (spec.run_dir(tmp_path) / rundir.RESULT_FILE).unlink()
+    jobs: list = []
+    summary = runner.run_grid(specs, tmp_path, workers=2, quiet=True, on_start=jobs.extend)
+    assert summary.exit_code == 0 and summary.skipped == [spec.run_dir(tmp_path) for spec in specs[:2]]
+    assert [job.specs for job in jobs] == [tuple(specs[2:4]), tuple(specs[4:])]
+    for spec in specs:
+        same_run(spec.run_dir(tmp_path), spec.run_dir(jax_one_worker))
+
+
+@pytest.mark.slow
+def test_a_jax_grid_on_ray_is_split_over_its_cpus(tmp_path, jax_one_worker) -> None:
+    specs, jobs, seen = jax_grid(), [], []
+    summary = runner.run_grid(
+        specs, tmp_path, executor="ray", workers=2, quiet=True, on_start=jobs.extend, on_progress=seen.append
+    )
+    assert summary.exit_code == 0 and len(summary.done) == len(specs)
+    assert [job.specs for job in jobs] == [tuple(specs[:3]), tuple(specs[3:])]  # 2 CPUs, 1 each
+    assert seen[-1] == sum(spec.total_timesteps for spec in specs)
+    for spec in specs:
+        same_run(spec.run_dir(tmp_path), spec.run_dir(jax_one_worker))
+
+
+def monitor_start(run_dir: Path) -> float:
+    """When a run's env was made: ``t_start`` in the first line of its ``monitor.csv`` (SB3's header)."""
+    with open(run_dir / rundir.MONITOR_FILE) as monitor:
+        return json.loads(monitor.readline().lstrip("#"))["t_start"]
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:.*CartPole-v0 is out of date")
+def test_host_stepped_jax_runs_train_side_by_side(tmp_path) -> None:
+    suite = load_suite("quick")
+    task = {**TINY, "n_envs": 8, "n_steps": 32, "batch_size": 256}  # the suite's defaults for an id it lacks
+    specs = [suite.spec("CartPole-v0", "constant", seed, task, engine="jax") for seed in (0, 1)]
+    jobs: list = []
+    summary = runner.run_grid(specs, tmp_path, workers=2, quiet=True, on_start=jobs.extend)
+    assert summary.exit_code == 0 and sorted(summary.done) == sorted(spec.run_dir(tmp_path) for spec in specs)
+    assert [job.specs for job in jobs] == [(spec,) for spec in specs]
+    a, b = (spec.run_dir(tmp_path) for spec in specs)
+    ended = {d: (d / rundir.RESULT_FILE).stat().st_mtime for d in (a, b)}
+    # each env was made before the other run ended: in a group, b's env would be made after a's end
+    assert monitor_start(a) < ended[b] and monitor_start(b) < ended[a]
+    for spec in specs:
+        assert len(rundir.read_updates(spec.run_dir(tmp_path))) == 8
 
 
 @pytest.mark.slow
