@@ -336,8 +336,11 @@ def test_group_members_equal_single_runs(tmp_path) -> None:
         jax_spec("CartPole-v1", schedule, seed, **CARTPOLE) for schedule in ("linear", "constant") for seed in (0, 1)
     ]
     rows = []
-    train_group(specs, [tmp_path / "group" / f"{s.schedule}_{s.seed}" for s in specs], progress=rows.append)
+    # 16 updates as calls of 5, 5, 5 and 1 (a partial last chunk); the single runs make one call of 16
+    group_dirs = [tmp_path / "group" / f"{s.schedule}_{s.seed}" for s in specs]
+    train_group(specs, group_dirs, progress=rows.append, updates_per_call=5)
     assert len(rows) == 16 and rows[-1]["members"] == 4 and rows[-1]["timestep"] == 4096
+    assert [row["update"] for row in rows] == list(range(1, 17))
     assert rows[-1]["total_timesteps"] == 4096 and rows[-1]["fps"] > 0
     columns = ["r", "l", "timestep", "env"]
     for spec in specs:
@@ -346,9 +349,104 @@ def test_group_members_equal_single_runs(tmp_path) -> None:
         check_run_dir(tmp_path / "group" / name, spec)
         group, single = (rundir.read_monitor(tmp_path / kind / name)[columns] for kind in ("group", "single"))
         pd.testing.assert_frame_equal(group, single)
+        evaluations = [rundir.read_evaluations(tmp_path / kind / name) for kind in ("group", "single")]
+        pd.testing.assert_frame_equal(*evaluations)
         assert rundir.read_updates(tmp_path / "group" / name)["clip_range"].iloc[-1] == pytest.approx(
             spec.clip_schedule()(0.0), abs=1e-7
         )
+
+
+# Pendulum-v0 with VecNormalize (the evaluations use the statistics of their step) and gSDE: 7 updates
+# of 2 x 64 steps, an evaluation every 40 vector steps, so some rollouts hold two of them
+CHUNKED = {
+    "n_steps": 64,
+    "n_envs": 2,
+    "batch_size": 64,
+    "n_epochs": 2,
+    "total_timesteps": 7 * 128,
+    "eval_freq": 80,
+    "eval_episodes": 1,
+    "normalize_obs": True,
+    "normalize_reward": True,
+    "use_sde": True,
+    "sde_sample_freq": 16,
+}
+
+
+@pytest.mark.slow
+def test_chunked_calls_write_the_files_of_one_update_per_call(tmp_path) -> None:
+    """K updates per compiled call (here 3, 3 and a partial 1) write exactly what one update per call
+    writes: the same program per update, scanned, so XLA computes the same float32 numbers (exact
+    equality, checked so; a tolerance would be needed only if XLA fused the scanned body differently)."""
+    spec = jax_spec("Pendulum-v0", "exponential", 2, **CHUNKED)
+    for k in (1, 3):
+        train(spec, tmp_path / f"k{k}", updates_per_call=k)
+    check_run_dir(tmp_path / "k3", spec)
+    one, three = tmp_path / "k1", tmp_path / "k3"
+    same = [col for col in rundir.UPDATE_COLUMNS if col != "fps"]
+    pd.testing.assert_frame_equal(rundir.read_updates(one)[same], rundir.read_updates(three)[same], check_exact=True)
+    columns = ["r", "l", "timestep", "env"]
+    monitors = [rundir.read_monitor(directory)[columns] for directory in (one, three)]
+    pd.testing.assert_frame_equal(*monitors, check_exact=True)
+    evaluations = rundir.read_evaluations(three)
+    pd.testing.assert_frame_equal(rundir.read_evaluations(one), evaluations, check_exact=True)
+    per_update = (evaluations["timestep"] - 1) // (spec.n_steps * spec.n_envs)
+    assert per_update.value_counts().max() == 2  # a rollout with two evaluation points
+    assert rundir.read_result(one)["last100"] == rundir.read_result(three)["last100"]
+
+
+@pytest.mark.slow
+def test_members_that_go_non_finite_in_a_chunk_stop_at_that_update(tmp_path) -> None:
+    """A learning rate that jumps to 1e30 after 30% of training (update 3 of 8) makes the parameters NaN
+    in the middle of the first call of 4: rows and episodes up to and including update 3 are written,
+    nothing of update 4, each member is failed, and with every member failed the group stops and raises."""
+    rate = {"type": "step", "initial": 1e-3, "at": [0.3], "values": [1e30]}
+    specs = [
+        jax_spec("CartPole-v1", "constant", seed, total_timesteps=8 * 256, eval_freq=256, eval_episodes=1,
+                 learning_rate=rate)
+        for seed in (0, 1)
+    ]  # fmt: skip
+    with pytest.raises(FloatingPointError, match="not finite after update 3"):
+        train_group(specs, [tmp_path / "0", tmp_path / "1"], updates_per_call=4)
+    for seed in "01":
+        result = rundir.read_result(tmp_path / seed)
+        assert result["status"] == "failed" and "not finite after update 3" in result["error"]
+        assert rundir.read_updates(tmp_path / seed)["update"].tolist() == [1, 2, 3]
+        assert 512 < rundir.read_monitor(tmp_path / seed)["timestep"].max() <= 768
+        assert rundir.read_evaluations(tmp_path / seed)["timestep"].tolist() == [256, 512]  # not the failed one's
+
+
+def test_the_plans_stay_unbatched_so_the_conds_branch() -> None:
+    """Under ``vmap`` a ``lax.cond`` on a batched predicate becomes a select that computes both branches:
+    every evaluation (and every padding slot's update) would run on every update. The plans are
+    passed unbatched, so each cond of the chunk keeps a scalar predicate."""
+    from clipdecay.engines.jax.adapters import config_from_spec, eval_key, member_of
+    from clipdecay.engines.jax.driver import update_plans
+    from clipdecay.engines.jax.envs import make_jax_env
+
+    specs = [jax_spec("CartPole-v1", "linear", seed, eval_freq=1024) for seed in (0, 1)]
+    env = make_jax_env("CartPole-v1")
+    config = config_from_spec(specs[0], env.observation_size, True, env.n_actions, (), ())
+    program = ppo.make_train(config, env, eval_episodes=2)
+    stack = lambda items: jax.tree.map(lambda *xs: jnp.stack(xs), *items)  # noqa: E731
+    members = stack([member_of(s) for s in specs])
+    runners = jax.eval_shape(jax.vmap(program.init), members)
+    keys = stack([eval_key(s) for s in specs])
+    plans = update_plans(0, 3, 10, config.n_steps, 128, 1)
+    jaxpr = jax.make_jaxpr(jax.vmap(program.chunk, in_axes=(0, 0, 0, None)))(runners, members, keys, plans)
+
+    def primitives(jaxpr):
+        for eqn in jaxpr.eqns:
+            yield eqn
+            for param in eqn.params.values():
+                for sub in param if isinstance(param, (list, tuple)) else [param]:
+                    inner = getattr(sub, "jaxpr", sub)
+                    if hasattr(inner, "eqns"):
+                        yield from primitives(inner)
+
+    conds = [eqn for eqn in primitives(jaxpr.jaxpr) if eqn.primitive.name == "cond"]
+    assert len(conds) == 2  # the padding slot's, the evaluation slot's
+    assert all(eqn.invars[0].aval.shape == () for eqn in conds)
 
 
 NEW_KINDS = {
@@ -442,7 +540,7 @@ def test_no_compiled_program_runs_a_batched_lapack_kernel(env_id) -> None:
 
     A batched LAPACK kernel (flax's orthogonal init is a QR, and under ``vmap`` a batched one) is split
     over XLA's intra-op pool by jaxlib 0.10.x while the pool thread that called it blocks; two at once
-    on a 2-thread pool wait for each other for good. So the group's update has no LAPACK call, and the
+    on a 2-thread pool wait for each other for good. So the group's chunk has no LAPACK call, and the
     init, compiled for one member, runs each QR on a single matrix (rank 2, which jaxlib runs inline).
     """
     import re
@@ -455,12 +553,12 @@ def test_no_compiled_program_runs_a_batched_lapack_kernel(env_id) -> None:
     action_dim = env.n_actions if env.discrete else len(env.action_low)
     spec = load_suite("paper").spec(env_id, "constant", 0, engine="jax")
     config = config_from_spec(spec, env.observation_size, env.discrete, action_dim, env.action_low, env.action_high)
-    init, update = _compiled(config, env_id, 3)
+    init, chunk = _compiled(config, env_id, 3, 2, 1, 2)  # 3 members, 2 updates per call, evaluation on
     lapack = re.compile(r'custom_call_target="lapack_\w+".*?operand_layout_constraints=\{\w+\[([\d,]*)\]')
     init_calls = [match.group(1) for match in lapack.finditer(init.as_text())]
     assert init_calls, "the orthogonal init should show its QR; has the init changed?"
     assert all(len(dims.split(",")) == 2 for dims in init_calls), f"batched LAPACK operands in init: {init_calls}"
-    assert not lapack.search(update.as_text()), "the update runs a LAPACK kernel"
+    assert not lapack.search(chunk.as_text()), "the chunk of updates runs a LAPACK kernel"
 
 
 # --- the policy as an SB3 model (model.zip, vecnormalize.pkl) --------------------------------------

@@ -1,13 +1,15 @@
 """The jax engine's driver: checks a spec or a group, then trains it, compiled or host-stepped.
 
-* JAX environments (``envs.JAX_ENV_IDS``: CartPole-v1, Acrobot-v1, Pendulum-v1, Pendulum-v0): rollout,
-  GAE and the whole update are one jitted call per update; a group of runs that differ only in seed
-  and clip schedule is one ``jit(vmap(update))`` over its members.
+* JAX environments (``envs.JAX_ENV_IDS``: CartPole-v1, Acrobot-v1, Pendulum-v1, Pendulum-v0): K whole
+  updates (rollout, evaluations, GAE, every epoch) are one compiled call, ``ppo.Program.chunk``; a
+  group of runs that differ only in seed and clip schedule is one ``jit(vmap(chunk))`` over its
+  members. K (``default_updates_per_call``) keeps one call near a second or two.
 * Any other Gymnasium id (PyBullet, MuJoCo): ``host.py`` steps the SB3 vector env on the host with a
   jitted policy step and the same jitted update; a group runs its members one after another.
 
-A thin Python loop calls the jitted update and writes each update's rows and episodes as they come
-(docs/jax_engine.md: why not io_callback). ``train`` is ``train_group`` of one spec. At the end each run's
+A thin Python loop calls the compiled chunk, copies its stacked outputs to the host once per call and
+writes each update's rows, episodes and evaluations in order (docs/jax_engine.md: why not one jitted
+run with io_callback). ``train`` is ``train_group`` of one spec. At the end each run's
 policy is written as SB3's ``model.zip`` (``sb3_model.py``).
 """
 
@@ -38,8 +40,9 @@ from clipdecay.schedules import SCHEDULE_TYPES, is_builtin
 from clipdecay.spec import RunSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
-"""Called after every update: ``train`` with the updates.csv row plus ``total_timesteps`` and ``last100``;
-``train_group`` with ``update, timestep, total_timesteps, members, fps`` (per member)."""
+"""Called after every update (on the compiled path: after each call, once per update of it, in order):
+``train`` with the updates.csv row plus ``total_timesteps`` and ``last100``; ``train_group`` with
+``update, timestep, total_timesteps, members, fps`` (per member)."""
 
 _VERSIONED = ("clipdecay", "jax", "jaxlib", "gymnax", "optax", "flax", "gymnasium", "pybullet", "numpy")
 
@@ -117,7 +120,12 @@ def check_group(specs: Sequence[RunSpec]) -> None:
 
 
 def train(
-    spec: RunSpec, run_dir: Path, progress: ProgressFn | None = None, tensorboard_log: str | Path | None = None
+    spec: RunSpec,
+    run_dir: Path,
+    progress: ProgressFn | None = None,
+    tensorboard_log: str | Path | None = None,
+    *,
+    updates_per_call: int | None = None,
 ) -> None:
     """Train ``spec`` and write the run directory ``run_dir`` (created if missing).
 
@@ -131,6 +139,8 @@ def train(
         ``last100`` (the mean of the last 100 episodes, or None), e.g. to draw a progress bar.
     :param tensorboard_log: also write SB3's TensorBoard scalars (SB3's names and steps) under this
         directory, in ``<tensorboard_log>/<engines.tensorboard_name(spec)>_<n>/`` (``files.py``).
+    :param updates_per_call: K, the updates of one compiled call (JAX environments); None:
+        ``default_updates_per_call``. It changes how often the files grow, not what is in them.
     """
     _train(
         [spec],
@@ -141,10 +151,17 @@ def train(
             {**rows[0], "total_timesteps": spec.total_timesteps, "last100": files[0].last100}
         ),
         tensorboard_log,
+        updates_per_call,
     )
 
 
-def train_group(specs: Sequence[RunSpec], run_dirs: Sequence[Path], progress: ProgressFn | None = None) -> None:
+def train_group(
+    specs: Sequence[RunSpec],
+    run_dirs: Sequence[Path],
+    progress: ProgressFn | None = None,
+    *,
+    updates_per_call: int | None = None,
+) -> None:
     """Train runs that differ only in seed, schedule and clip_range as one compiled program.
 
     Each member gets its complete run directory (its own spec.json and result.json). A member whose
@@ -156,6 +173,7 @@ def train_group(specs: Sequence[RunSpec], run_dirs: Sequence[Path], progress: Pr
     :param run_dirs: one run directory per member, in the same order.
     :param progress: called after every update with ``update``, ``timestep`` and ``total_timesteps``
         (env steps per member), ``members`` (their number) and ``fps`` (env steps per second per member).
+    :param updates_per_call: K, as for ``train``.
     """
     if len(specs) != len(run_dirs):
         raise ValueError(f"run_dirs: {len(run_dirs)} directories for {len(specs)} specs")
@@ -172,7 +190,12 @@ def train_group(specs: Sequence[RunSpec], run_dirs: Sequence[Path], progress: Pr
             }
         )
 
-    _train(list(specs), [Path(d) for d in run_dirs], None if progress is None else group_progress)
+    _train(
+        list(specs),
+        [Path(d) for d in run_dirs],
+        None if progress is None else group_progress,
+        updates_per_call=updates_per_call,
+    )
 
 
 def _train(
@@ -180,8 +203,11 @@ def _train(
     run_dirs: list[Path],
     on_update: Callable[..., None] | None,
     tensorboard_log: str | Path | None = None,
+    updates_per_call: int | None = None,
 ) -> None:
     check_group(specs)
+    if updates_per_call is not None and updates_per_call < 1:
+        raise ValueError(f"updates_per_call: {updates_per_call} is not a positive number of updates")
     versions = library_versions()
     host = not is_jax_env(specs[0].env_id)
     files = [
@@ -193,7 +219,7 @@ def _train(
             for member_files in files:  # one after another (docs/jax_engine.md)
                 train_host(member_files, on_update)
         else:
-            _train_compiled(specs, files, on_update)
+            _train_compiled(specs, files, on_update, updates_per_call)
     except Exception as err:  # a KeyboardInterrupt leaves the runs incomplete, to be redone
         for member_files in files:
             if not member_files.finished:
@@ -203,10 +229,42 @@ def _train(
         raise files[0].error
 
 
+CALL_FLOP = 5e10
+"""The gradient-step work of one compiled call: about a second on this project's 2-core Xeon, where
+XLA runs the PPO grad steps at 50-60 GFLOP/s on one thread (docs/jax_engine.md, "Speed"); the
+rollout and the evaluations add to it, so a call takes about 1-2 s there."""
+
+
+def default_updates_per_call(config: ppo.Config, n_members: int, n_updates: int) -> int:
+    """K, the PPO updates of one compiled call: about ``CALL_FLOP`` of gradient steps, at least 1 and
+    at most the run's ``n_updates``.
+
+    An update's work is estimated from the config alone: ``members x rollout_size x n_epochs`` samples
+    through forward and backward of both MLPs (about 6 FLOP per multiply-accumulate of their layers).
+    So K is known before compiling (it is the length of the program's ``lax.scan``) and a call stays
+    short enough for the progress bar, Ctrl-C between calls and the runner to see the run move.
+    """
+    macs = 0
+    for widths in ((*config.net_arch_pi, config.action_dim), (*config.net_arch_vf, 1)):
+        sizes = (config.observation_size, *widths)
+        macs += sum(a * b for a, b in zip(sizes[:-1], sizes[1:], strict=True))
+    per_update = 6 * macs * n_members * config.rollout_size * config.n_epochs
+    return max(1, min(n_updates, round(CALL_FLOP / per_update)))
+
+
+def eval_slots(config: ppo.Config, evaluate_every: int) -> int:
+    """The most evaluations one rollout can hold: ``n_steps`` consecutive vector steps contain at most
+    ``ceil(n_steps / evaluate_every)`` multiples of ``evaluate_every`` (0 when evaluation is off)."""
+    return -(-config.n_steps // evaluate_every) if evaluate_every else 0
+
+
 @functools.cache
-def _compiled(config: ppo.Config, env_id: str, n_members: int) -> tuple[Any, Any]:
-    """``jit(init)`` of one member and ``jit(vmap(update))`` of ``n_members``, compiled once per process
-    for each config and member count (another seed, schedule or budget reuses them).
+def _compiled(
+    config: ppo.Config, env_id: str, n_members: int, k: int, slots: int, eval_episodes: int
+) -> tuple[Any, Any]:
+    """``jit(init)`` of one member and ``jit(vmap(chunk))`` of ``n_members`` over ``k`` updates with
+    ``slots`` evaluation slots of ``eval_episodes`` episodes each, compiled once per process for each
+    of these (another seed, schedule or budget reuses them, unless the budget changes K).
 
     ``init`` is deliberately not vmapped. Flax's orthogonal initializer calls ``jnp.linalg.qr``; under
     ``vmap`` that is a batched LAPACK ``geqrf``, which jaxlib 0.10.x splits into chunks on XLA's
@@ -216,77 +274,107 @@ def _compiled(config: ppo.Config, env_id: str, n_members: int) -> tuple[Any, Any
     process deadlocks with every thread idle (backtraces in docs/jax_engine.md). One member's QR is a
     batch of one, which jaxlib runs inline, so initialising members one by one never schedules on
     the pool. Upstream turned the parallel batching off for open-source builds after 0.11.0.
+
+    The plans (``ppo.UpdatePlan``) are unbatched (``in_axes=None``): every member has the same schedule,
+    and the program's conds on it stay branches (a batched predicate would make them selects).
     """
-    program = ppo.make_train(config, make_jax_env(env_id))
+    program = ppo.make_train(config, make_jax_env(env_id), eval_episodes)
     schedule = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), ppo.schedule_params(1.0))
-    member = ppo.Member(jax.ShapeDtypeStruct((2,), jnp.uint32), jax.ShapeDtypeStruct((), jnp.int32), schedule, schedule)
+    key = jax.ShapeDtypeStruct((2,), jnp.uint32)
+    member = ppo.Member(key, jax.ShapeDtypeStruct((), jnp.int32), schedule, schedule)
     init = jax.jit(program.init).lower(member).compile()
     batched = functools.partial(jax.tree.map, lambda x: jax.ShapeDtypeStruct((n_members, *x.shape), x.dtype))
     members = batched(member)
     runners = batched(jax.eval_shape(program.init, member))
-    update = jax.jit(jax.vmap(program.update)).lower(runners, members).compile()
-    return init, update
+    plans = ppo.UpdatePlan(
+        active=jax.ShapeDtypeStruct((k,), jnp.bool_),
+        eval_on=jax.ShapeDtypeStruct((k, slots), jnp.bool_),
+        eval_step=jax.ShapeDtypeStruct((k, slots), jnp.int32),
+        eval_call=jax.ShapeDtypeStruct((k, slots), jnp.int32),
+    )
+    chunk = jax.jit(jax.vmap(program.chunk, in_axes=(0, 0, 0, None)))
+    return init, chunk.lower(runners, members, batched(key), plans).compile()
 
 
-@functools.cache
-def _evaluator(config: ppo.Config, env_id: str, episodes: int) -> Any:
-    """``jit(vmap(evaluate))`` of ``episodes`` episodes (compiled at its first call, then kept)."""
-    return jax.jit(jax.vmap(ppo.make_evaluate(config, make_jax_env(env_id), episodes)))
+def update_plans(start: int, k: int, n_updates: int, n_steps: int, evaluate_every: int, slots: int) -> ppo.UpdatePlan:
+    """The plans of updates ``start .. start + k - 1`` (0-based): active while below ``n_updates``;
+    EvalCallback's evaluations at every vector step count (``n_calls``) that is a multiple of
+    ``evaluate_every`` (update i makes calls ``i * n_steps + 1 .. (i + 1) * n_steps``)."""
+    index = start + np.arange(k)
+    active = index < n_updates
+    first_call = index * n_steps + 1
+    calls = -(-first_call // max(evaluate_every, 1))[:, None] * evaluate_every + evaluate_every * np.arange(slots)
+    on = active[:, None] & (calls <= ((index + 1) * n_steps)[:, None])
+    return ppo.UpdatePlan(
+        active=active,
+        eval_on=on,
+        eval_step=np.where(on, calls - first_call[:, None], 0).astype(np.int32),
+        eval_call=np.where(on, calls, 0).astype(np.int32),
+    )
 
 
-def _train_compiled(specs: list[RunSpec], files: list[RunFiles], on_update: Callable[..., None] | None) -> None:
-    """All members as one ``jit(vmap(update))``, driven update by update from here."""
+def _train_compiled(
+    specs: list[RunSpec],
+    files: list[RunFiles],
+    on_update: Callable[..., None] | None,
+    updates_per_call: int | None = None,
+) -> None:
+    """All members as one ``jit(vmap(chunk))`` of K updates, called chunk after chunk from here; each
+    call's rows, episodes and evaluations are written after it, update by update."""
     spec = specs[0]
     env = make_jax_env(spec.env_id)
     action_dim = env.n_actions if env.discrete else len(env.action_low)
     config = config_from_spec(spec, env.observation_size, env.discrete, action_dim, env.action_low, env.action_high)
+    n_updates = config.n_updates(spec.total_timesteps)
+    n_members = len(specs)
+    k = updates_per_call or default_updates_per_call(config, n_members, n_updates)
+    evaluate_every = eval_every(spec)
+    slots = eval_slots(config, evaluate_every)
     stack = functools.partial(jax.tree.map, lambda *xs: jnp.stack(xs))
     one_by_one = [member_of(s) for s in specs]
     members = stack(*one_by_one)
     eval_keys = jnp.stack([eval_key(s) for s in specs])
     # compiled before the clock starts (fps counts training, as SB3's does)
-    init, update = _compiled(config, spec.env_id, len(specs))
-    evaluate = _evaluator(config, spec.env_id, spec.eval_episodes)
+    init, chunk = _compiled(config, spec.env_id, n_members, k, slots, spec.eval_episodes)
     runner = stack(*[init(member) for member in one_by_one])  # one by one: see _compiled
-    evaluate_every = eval_every(spec)
 
-    alive = [True] * len(specs)
+    alive = [True] * n_members
     started = time.time()
-    for index in range(config.n_updates(spec.total_timesteps)):
-        params = runner.learner.params  # the policy of this update's rollout, for its evaluations
-        runner, out = update(runner, members)
-        out = jax.device_get(out)
-        start_step = index * config.rollout_size
-        timestep = start_step + config.rollout_size
-        fps = int(timestep / max(time.time() - started, 1e-9))
-        rows = []
-        for m, member_files in enumerate(files):
-            if not alive[m]:
-                continue
-            done = out.episodes.done[m]
-            for step, env_index in zip(*np.nonzero(done), strict=True):  # in order of step, then env
-                member_files.episode(
-                    out.episodes.returns[m, step, env_index],
-                    out.episodes.lengths[m, step, env_index],
-                    start_step + (int(step) + 1) * config.n_envs,
-                    int(env_index),
-                )
-            rows.append(member_files.update(index + 1, timestep, jax.tree.map(operator.itemgetter(m), out.info), fps))
-            if not out.finite[m]:
-                alive[m] = False
-                member_files.failed(FloatingPointError(f"parameters are not finite after update {index + 1}"))
-        if evaluate_every:
-            calls = index * config.n_steps + np.arange(1, config.n_steps + 1)
-            for step in np.flatnonzero(calls % evaluate_every == 0):
-                at_step = operator.itemgetter((slice(None), step))  # members x steps -> members
-                norm = None if out.normalizers is None else jax.tree.map(at_step, out.normalizers)
-                keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(eval_keys, int(calls[step]))
-                returns, lengths = jax.device_get(evaluate(params, norm, keys))
+    for start in range(0, n_updates, k):
+        plans = update_plans(start, k, n_updates, config.n_steps, evaluate_every, slots)
+        call_started = time.time()
+        runner, out = chunk(runner, members, eval_keys, plans)
+        out = jax.device_get(out)  # the one host synchronisation of the call
+        call_seconds = time.time() - call_started
+        n_active = int(plans.active.sum())
+        episodes = _Episodes(out.episodes, start, config)
+        for slot in range(n_active):
+            index = start + slot
+            timestep = (index + 1) * config.rollout_size
+            # the call's time shared evenly among its updates: each row's fps as if written when it finished
+            elapsed = call_started - started + call_seconds * (slot + 1) / n_active
+            fps = int(timestep / max(elapsed, 1e-9))
+            rows = []
+            for m, member_files in enumerate(files):
+                if not alive[m]:
+                    continue
+                member_files.episodes(*episodes.of(m, slot))
+                info = jax.tree.map(operator.itemgetter((m, slot)), out.info)
+                rows.append(member_files.update(index + 1, timestep, info, fps))
+                if not out.finite[m, slot]:
+                    alive[m] = False
+                    member_files.failed(FloatingPointError(f"parameters are not finite after update {index + 1}"))
+            for j in np.flatnonzero(plans.eval_on[slot]):
+                call = int(plans.eval_call[slot, j])
                 for m, member_files in enumerate(files):
                     if alive[m]:
-                        member_files.evaluation(int(calls[step]) * config.n_envs, returns[m], lengths[m])
-        if on_update is not None and rows:
-            on_update(rows, [f for f, a in zip(files, alive, strict=True) if a], sum(alive))
+                        member_files.evaluation(
+                            call * config.n_envs, out.eval_returns[m, slot, j], out.eval_lengths[m, slot, j]
+                        )
+            if on_update is not None and rows:
+                on_update(rows, [f for f, a in zip(files, alive, strict=True) if a], sum(alive))
+            if not any(alive):
+                break
         if not any(alive):
             break
     for m, member_files in enumerate(files):
@@ -303,3 +391,26 @@ def _train_compiled(specs: list[RunSpec], files: list[RunFiles], on_update: Call
                     num_timesteps=member_files.total_timesteps,
                 )
             )
+
+
+class _Episodes:
+    """The finished episodes of one call's ``ppo.Episodes`` (members, K, n_steps, n_envs), found with
+    one ``np.nonzero`` and handed out per member and update, in order of step, then env (VecMonitor's)."""
+
+    def __init__(self, episodes: ppo.Episodes, start: int, config: ppo.Config):
+        members, k = episodes.done.shape[:2]
+        member, slot, step, env = np.nonzero(episodes.done)  # row-major: sorted by member, update, step, env
+        self._k = k
+        self._columns = (
+            episodes.returns[member, slot, step, env],
+            episodes.lengths[member, slot, step, env],
+            (start + slot) * config.rollout_size + (step + 1) * config.n_envs,  # global env steps at its end
+            env,
+        )
+        self._bounds = np.searchsorted(member * k + slot, np.arange(members * k + 1))
+
+    def of(self, member: int, slot: int) -> tuple[np.ndarray, ...]:
+        """(returns, lengths, timesteps, envs) of the episodes that ended in update ``slot`` of ``member``."""
+        group = member * self._k + slot
+        rows = slice(self._bounds[group], self._bounds[group + 1])
+        return tuple(column[rows] for column in self._columns)

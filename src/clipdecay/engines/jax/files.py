@@ -77,10 +77,13 @@ class RunFiles:
         """Mean raw return of the last 100 finished episodes (SB3's ep_info_buffer), or None."""
         return float(np.mean([ret for ret, _ in self._last_episodes])) if self._last_episodes else None
 
-    def episode(self, ret: float, length: int, timestep: int, env: int) -> None:
-        """A finished training episode (raw return), as VecMonitor writes it."""
-        self._last_episodes.append((float(ret), int(length)))
-        self.writer.write_episode(ret, length, timestep, env)
+    def episodes(self, returns: np.ndarray, lengths: np.ndarray, timesteps: np.ndarray, envs: np.ndarray) -> None:
+        """Finished training episodes (raw returns) in the order VecMonitor writes them, one row each."""
+        for ret, length, timestep, env in zip(
+            returns.tolist(), lengths.tolist(), timesteps.tolist(), envs.tolist(), strict=True
+        ):
+            self._last_episodes.append((ret, length))
+            self.writer.write_episode(ret, length, timestep, env)
 
     def episodes_seen(self, episodes: Sequence[tuple[float, int]]) -> None:
         """Episodes (return, length) written by someone else (VecMonitor), kept as ep_info_buffer keeps them."""

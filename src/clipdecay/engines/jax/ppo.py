@@ -2,7 +2,8 @@
 
 Read it in order: config, schedules, networks, action distributions (Categorical, DiagGaussian,
 gSDE), the loss, one update over a filled rollout buffer (GAE, epochs, minibatches, Adam), the
-rollout on a JAX environment, evaluation, and ``make_train`` which puts them together.
+rollout on a JAX environment (``make_rollout``), evaluation, and ``make_train`` which puts them
+together: an update is a rollout, its evaluations and PPO.train, and K updates are one ``lax.scan``.
 
 Every trick is SB3's and says where it comes from. Paths are relative to the installed package
 ``stable_baselines3/`` (SB3 2.x):
@@ -16,7 +17,7 @@ Every trick is SB3's and says where it comes from. Paths are relative to the ins
                                       ``StateDependentNoiseDistribution``
 * ``common/vec_env/vec_normalize.py`` observation / reward normalization (``normalize.py`` here)
 
-Everything is float32. ``make_train(config)`` returns pure functions; ``jax.vmap`` over their
+Everything is float32. ``make_train(config, env)`` returns pure functions; ``jax.vmap`` over their
 ``Member`` argument (seed key and clip / learning-rate schedule parameters) trains many runs as one
 program.
 """
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -612,7 +614,8 @@ def make_value(config: Config) -> Callable[[Any, jax.Array], jax.Array]:
 
 
 # ------------------------------------------------------------------------------------------------
-# 9. The compiled path: rollout on a JAX env (on_policy_algorithm.collect_rollouts), whole updates
+# 9. The compiled path: the rollout on a JAX env (on_policy_algorithm.collect_rollouts), evaluation,
+#    whole updates, and chunks of K updates in one program
 # ------------------------------------------------------------------------------------------------
 
 
@@ -638,95 +641,23 @@ class Episodes(NamedTuple):
     lengths: jax.Array
 
 
-class UpdateOutput(NamedTuple):
-    """What the host gets after each update."""
+def make_rollout(
+    config: Config, env: Any
+) -> Callable[[RunnerState, jax.Array, jax.Array], tuple[RunnerState, Rollout, Episodes, vecnorm.Normalizer | None]]:
+    """``rollout(runner, noise_key, rollout_key) -> (runner, buffer, episodes, step_norms)``:
+    ``collect_rollouts``, ``n_steps`` vector steps of ``n_envs`` envs with the runner's policy.
 
-    info: UpdateInfo
-    episodes: Episodes
-    normalizers: vecnorm.Normalizer | None  # after each step (n_steps, ...), for evaluation; None if obs are raw
-    finite: jax.Array  # parameters finite after the update
-
-
-def make_evaluate(config: Config, env: Any, eval_episodes: int = 5) -> Callable[..., tuple[jax.Array, jax.Array]]:
-    """``evaluate(params, norm, key) -> (returns, lengths)`` of ``eval_episodes`` episodes on ``env``."""
-    predict = make_predict(config)
-
-    def evaluate(params: Any, norm: vecnorm.Normalizer | None, key: jax.Array) -> tuple[jax.Array, jax.Array]:
-        """rl-zoo3's EvalCallback (``evaluate_policy``): ``eval_episodes`` deterministic episodes on one
-        env, observations normalized with the training statistics (frozen), raw rewards.
-        ``key`` is the evaluation's own stream: evaluation never draws from training's."""
-        reset_key, key = jax.random.split(key)
-        env_state, obs = env.reset(reset_key)
-
-        def cond(carry: tuple) -> jax.Array:
-            return carry[4] < eval_episodes
-
-        def body(carry: tuple) -> tuple:
-            env_state, obs, ep_return, ep_length, count, returns, lengths, key = carry
-            key, step_key = jax.random.split(key)
-            normalized = vecnorm.normalize_obs(norm, obs) if config.normalize_obs else obs
-            out = env.step(step_key, env_state, predict(params, normalized))
-            ep_return, ep_length = ep_return + out.reward, ep_length + 1
-            done = out.terminated | out.truncated
-            returns = jnp.where(done, returns.at[count].set(ep_return), returns)
-            lengths = jnp.where(done, lengths.at[count].set(ep_length), lengths)
-            return (
-                out.state,
-                out.obs,
-                jnp.where(done, 0.0, ep_return),
-                jnp.where(done, 0, ep_length),
-                count + done.astype(jnp.int32),
-                returns,
-                lengths,
-                key,
-            )
-
-        zeros = jnp.zeros(eval_episodes, jnp.float32)
-        carry = (env_state, obs, jnp.float32(0), jnp.int32(0), jnp.int32(0), zeros, zeros.astype(jnp.int32), key)
-        carry = jax.lax.while_loop(cond, body, carry)
-        return carry[5], carry[6]
-
-    return evaluate
-
-
-class Program(NamedTuple):
-    """``make_train``'s functions (pure, jittable, vmappable over ``Member``)."""
-
-    init: Callable[[Member], RunnerState]
-    update: Callable[[RunnerState, Member], tuple[RunnerState, UpdateOutput]]
-
-
-def make_train(config: Config, env: Any) -> Program:
-    """PPO on a JAX environment (``clipdecay.engines.jax.envs.JaxEnv``, single env with auto-reset).
-
-    The engine jits ``update`` and calls it from a thin Python loop, so that every update's row and
-    episodes reach the run files while training runs (docs/jax_engine.md says why).
+    ``runner`` comes back with the envs, the Monitor counters, the VecNormalize statistics and
+    ``num_timesteps`` advanced (its learner and key untouched); ``step_norms`` are the statistics
+    after each step (n_steps, ...), which the evaluations at those steps use (None when the
+    observations are not normalized).
     """
     act = make_act(config)
     value_fn = make_value(config)
-    learn = make_learn(config)
 
-    def init(member: Member) -> RunnerState:
-        key, init_key, reset_key = jax.random.split(member.key, 3)
-        env_state, obs = jax.vmap(env.reset)(jax.random.split(reset_key, config.n_envs))
-        norm = vecnorm.init_normalizer(config.observation_size, config.n_envs)
-        if config.normalize_obs:  # VecNormalize.reset: the first observations update the statistics too
-            norm = vecnorm.update_obs(norm, obs)
-            obs = vecnorm.normalize_obs(norm, obs)
-        return RunnerState(
-            learner=init_learner(config, init_key, member.clip_range),
-            env_state=env_state,
-            last_obs=obs,
-            episode_starts=jnp.ones(config.n_envs, bool),
-            norm=norm,
-            episode_return=jnp.zeros(config.n_envs, jnp.float32),
-            episode_length=jnp.zeros(config.n_envs, jnp.int32),
-            num_timesteps=jnp.int32(0),
-            key=key,
-        )
-
-    def update(runner: RunnerState, member: Member) -> tuple[RunnerState, UpdateOutput]:
-        key, noise_key, rollout_key, learn_key = jax.random.split(runner.key, 4)
+    def rollout(
+        runner: RunnerState, noise_key: jax.Array, rollout_key: jax.Array
+    ) -> tuple[RunnerState, Rollout, Episodes, vecnorm.Normalizer | None]:
         params = runner.learner.params
         noise = None
         if config.use_sde:  # policy.reset_noise(n_envs) at the start of collect_rollouts
@@ -771,10 +702,10 @@ def make_train(config: Config, env: Any) -> Program:
         r = runner
         carry = (r.env_state, r.last_obs, r.episode_starts, r.norm, r.episode_return, r.episode_length, noise)
         xs = (jnp.arange(config.n_steps), jax.random.split(rollout_key, config.n_steps))
-        carry, (transitions, episodes, normalizers) = jax.lax.scan(env_step, carry, xs)
+        carry, (transitions, episodes, step_norms) = jax.lax.scan(env_step, carry, xs)
         env_state, last_obs, last_dones, norm, ep_return, ep_length, _ = carry
         obs, actions, rewards, episode_starts, values, log_probs = transitions
-        rollout = Rollout(
+        buffer = Rollout(
             obs=obs,
             actions=actions,
             rewards=rewards,
@@ -784,19 +715,173 @@ def make_train(config: Config, env: Any) -> Program:
             last_values=value_fn(params, last_obs),
             last_dones=last_dones,
         )
-        num_timesteps = runner.num_timesteps + config.rollout_size
-        learner, info = learn(runner.learner, rollout, num_timesteps, member, learn_key)
-        runner = RunnerState(
-            learner=learner,
+        runner = runner._replace(
             env_state=env_state,
             last_obs=last_obs,
             episode_starts=last_dones,
             norm=norm,
             episode_return=ep_return,
             episode_length=ep_length,
-            num_timesteps=num_timesteps,
+            num_timesteps=runner.num_timesteps + config.rollout_size,
+        )
+        return runner, buffer, episodes, step_norms
+
+    return rollout
+
+
+def make_evaluate(config: Config, env: Any, eval_episodes: int = 5) -> Callable[..., tuple[jax.Array, jax.Array]]:
+    """``evaluate(params, norm, key) -> (returns, lengths)`` of ``eval_episodes`` episodes on ``env``."""
+    predict = make_predict(config)
+
+    def evaluate(params: Any, norm: vecnorm.Normalizer | None, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """rl-zoo3's EvalCallback (``evaluate_policy``): ``eval_episodes`` deterministic episodes on one
+        env, observations normalized with the training statistics (frozen), raw rewards.
+        ``key`` is the evaluation's own stream: evaluation never draws from training's."""
+        reset_key, key = jax.random.split(key)
+        env_state, obs = env.reset(reset_key)
+
+        def cond(carry: tuple) -> jax.Array:
+            return carry[4] < eval_episodes
+
+        def body(carry: tuple) -> tuple:
+            env_state, obs, ep_return, ep_length, count, returns, lengths, key = carry
+            key, step_key = jax.random.split(key)
+            normalized = vecnorm.normalize_obs(norm, obs) if config.normalize_obs else obs
+            out = env.step(step_key, env_state, predict(params, normalized))
+            ep_return, ep_length = ep_return + out.reward, ep_length + 1
+            done = out.terminated | out.truncated
+            returns = jnp.where(done, returns.at[count].set(ep_return), returns)
+            lengths = jnp.where(done, lengths.at[count].set(ep_length), lengths)
+            return (
+                out.state,
+                out.obs,
+                jnp.where(done, 0.0, ep_return),
+                jnp.where(done, 0, ep_length),
+                count + done.astype(jnp.int32),
+                returns,
+                lengths,
+                key,
+            )
+
+        zeros = jnp.zeros(eval_episodes, jnp.float32)
+        carry = (env_state, obs, jnp.float32(0), jnp.int32(0), jnp.int32(0), zeros, zeros.astype(jnp.int32), key)
+        carry = jax.lax.while_loop(cond, body, carry)
+        return carry[5], carry[6]
+
+    return evaluate
+
+
+class UpdatePlan(NamedTuple):
+    """What the host decides for one update of a chunk, the same for every member: passed unbatched
+    (``vmap`` ``in_axes=None``), so that the ``lax.cond``s on it stay branches under ``vmap``. A
+    batched predicate would turn each cond into a select that computes both sides for every update.
+
+    EvalCallback's schedule depends only on the count of vector steps, so it is known ahead: an
+    update's rollout holds at most ``ceil(n_steps / eval_every)`` evaluation points (Pendulum's 2048
+    steps with one every 1250 hold one or two), the static number of evaluation slots.
+    """
+
+    active: jax.Array  # bool: False for the padding slots of a run's last, partial chunk
+    eval_on: jax.Array  # (slots,) bool: an evaluation in this slot
+    eval_step: jax.Array  # (slots,) int32: after which step of the rollout (0-based)
+    eval_call: jax.Array  # (slots,) int32: EvalCallback's n_calls there, folded into the evaluation key
+
+
+class UpdateOutput(NamedTuple):
+    """What the host gets of one update (stacked along a leading K axis by ``Program.chunk``)."""
+
+    info: UpdateInfo
+    episodes: Episodes
+    eval_returns: jax.Array  # (slots, eval_episodes) float32, raw returns; zeros in a slot without evaluation
+    eval_lengths: jax.Array  # (slots, eval_episodes) int32
+    finite: jax.Array  # parameters finite after the update
+
+
+class Program(NamedTuple):
+    """``make_train``'s functions (pure, jittable; ``chunk`` vmappable over members with ``in_axes``
+    ``(0, 0, 0, None)``)."""
+
+    init: Callable[[Member], RunnerState]
+    chunk: Callable[[RunnerState, Member, jax.Array, UpdatePlan], tuple[RunnerState, UpdateOutput]]
+
+
+def make_train(config: Config, env: Any, eval_episodes: int = 5) -> Program:
+    """PPO on a JAX environment (``clipdecay.engines.jax.envs.JaxEnv``, single env with auto-reset).
+
+    ``chunk(runner, member, eval_key, plans)`` runs K updates as one ``lax.scan`` (K is the leading
+    length of ``plans``; PureJaxRL's whole-run scan cut into pieces), each one rollout, its
+    evaluations and PPO.train, and returns every update's ``UpdateOutput`` stacked. The engine's
+    driver calls it from a thin Python loop and writes the K updates' rows and episodes after each
+    call, so the run files grow while training runs (docs/jax_engine.md says why and how K is chosen).
+    """
+    rollout = make_rollout(config, env)
+    learn = make_learn(config)
+    evaluate = make_evaluate(config, env, eval_episodes)
+
+    def init(member: Member) -> RunnerState:
+        key, init_key, reset_key = jax.random.split(member.key, 3)
+        env_state, obs = jax.vmap(env.reset)(jax.random.split(reset_key, config.n_envs))
+        norm = vecnorm.init_normalizer(config.observation_size, config.n_envs)
+        if config.normalize_obs:  # VecNormalize.reset: the first observations update the statistics too
+            norm = vecnorm.update_obs(norm, obs)
+            obs = vecnorm.normalize_obs(norm, obs)
+        return RunnerState(
+            learner=init_learner(config, init_key, member.clip_range),
+            env_state=env_state,
+            last_obs=obs,
+            episode_starts=jnp.ones(config.n_envs, bool),
+            norm=norm,
+            episode_return=jnp.zeros(config.n_envs, jnp.float32),
+            episode_length=jnp.zeros(config.n_envs, jnp.int32),
+            num_timesteps=jnp.int32(0),
             key=key,
         )
-        return runner, UpdateOutput(info, episodes, normalizers, params_finite(learner.params))
 
-    return Program(init=init, update=update)
+    def evaluations(
+        params: Any, step_norms: vecnorm.Normalizer | None, eval_key: jax.Array, plan: UpdatePlan
+    ) -> tuple[jax.Array, jax.Array]:
+        """The evaluations that fall in this rollout: EvalCallback evaluates in the middle of
+        collect_rollouts with the policy of the rollout (``params``) and the VecNormalize statistics of
+        that step, here taken from ``step_norms``; a slot without one costs nothing (``lax.cond``)."""
+        none = (jnp.zeros(eval_episodes, jnp.float32), jnp.zeros(eval_episodes, jnp.int32))
+        if plan.eval_on.shape[0] == 0:  # evaluation off: no slots, nothing compiled
+            return jax.tree.map(lambda x: x[None][:0], none)
+
+        def slot(_: None, x: tuple[jax.Array, jax.Array, jax.Array]) -> tuple[None, tuple[jax.Array, jax.Array]]:
+            on, step, call = x
+
+            def run() -> tuple[jax.Array, jax.Array]:
+                norm = None if step_norms is None else jax.tree.map(lambda s: s[step], step_norms)
+                return evaluate(params, norm, jax.random.fold_in(eval_key, call))
+
+            return None, jax.lax.cond(on, run, lambda: none)
+
+        _, results = jax.lax.scan(slot, None, (plan.eval_on, plan.eval_step, plan.eval_call))
+        return results
+
+    def update(runner: RunnerState, member: Member, eval_key: jax.Array, plan: UpdatePlan) -> tuple:
+        key, noise_key, rollout_key, learn_key = jax.random.split(runner.key, 4)
+        params = runner.learner.params  # the policy of this rollout, which its evaluations see
+        runner, buffer, episodes, step_norms = rollout(runner, noise_key, rollout_key)
+        # the schedules see num_timesteps after the rollout (on_policy_algorithm.learn)
+        learner, info = learn(runner.learner, buffer, runner.num_timesteps, member, learn_key)
+        eval_returns, eval_lengths = evaluations(params, step_norms, eval_key, plan)
+        output = UpdateOutput(info, episodes, eval_returns, eval_lengths, params_finite(learner.params))
+        return runner._replace(learner=learner, key=key), output
+
+    def chunk(
+        runner: RunnerState, member: Member, eval_key: jax.Array, plans: UpdatePlan
+    ) -> tuple[RunnerState, UpdateOutput]:
+        first = jax.tree.map(operator.itemgetter(0), plans)
+        shapes = jax.eval_shape(update, runner, member, eval_key, first)[1]
+        skipped = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+
+        def step(runner: RunnerState, plan: UpdatePlan) -> tuple[RunnerState, UpdateOutput]:
+            # a padding slot leaves the state as it is and computes nothing (an unbatched predicate)
+            return jax.lax.cond(
+                plan.active, lambda: update(runner, member, eval_key, plan), lambda: (runner, skipped)
+            )
+
+        return jax.lax.scan(step, runner, plans)
+
+    return Program(init=init, chunk=chunk)
