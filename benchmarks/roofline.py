@@ -8,25 +8,20 @@ then called ``--repeats`` times (the median is reported):
 * **update**: ``jit(vmap(ppo.make_learn(config)))``, PPO.train on one filled buffer per member (GAE,
   ``n_epochs`` x ``n_minibatches`` Adam steps of both MLPs), on a rollout of random data of the real
   shapes and dtypes (the cost of these fixed-shape matmuls does not depend on the values);
-* **rollout**: the env step with acting, ``n_steps`` x ``n_envs`` per member: ``ppo.make_train``'s own
-  ``Program.update`` with its learn swapped for a stub that only sums every array of the rollout (so
-  XLA can drop none of it), i.e. the engine's ``lax.scan`` of ``act`` + ``vmap(env.step)`` + Monitor +
-  VecNormalize + time-limit bootstrap, then ``V(last obs)``;
-* **engine call**: ``jit(vmap(Program.update))`` unchanged, the one compiled call the engine's driver
-  makes per update, with the device-to-host copy of its outputs that the driver makes
-  (``jax.device_get``), but no files and no Python loop.
+* **rollout**: the env step with acting, ``n_steps`` x ``n_envs`` per member:
+  ``jit(vmap(ppo.make_rollout(config, env)))``, the engine's own rollout function (the one its
+  update calls), i.e. its ``lax.scan`` of ``act`` + ``vmap(env.step)`` + Monitor + VecNormalize +
+  time-limit bootstrap, then ``V(last obs)``; every output is waited for, so XLA can drop none of it;
+* **engine call**: ``jit(vmap(Program.chunk))`` as the engine's driver compiles it, K updates per call
+  (K from ``driver.default_updates_per_call`` for the spec's budget, evaluation off), with the
+  device-to-host copy of its outputs that the driver makes (``jax.device_get``), but no files and no
+  Python loop; its time is reported per update (call seconds / K).
 
     ceiling steps/s = members x n_steps x n_envs / (update seconds + rollout seconds)
 
 "call % of ceiling" is the engine call's rate against it: what fusing rollout and update into one
-program costs or saves. ``benchmarks/engine_speed.py`` sets whole engine runs against the same
-ceiling (``measure_ceiling`` here is the one place it is measured).
-
-Why the rollout needs the stub: in ``ppo.py`` the rollout is a closure inside ``make_train``'s
-``update`` (section 9), not a function of its own, so the only way to time it with the engine's code
-is to build ``make_train`` with ``ppo.make_learn`` replaced for the duration of that call
-(``unittest.mock.patch.object``). A ``ppo.make_rollout(config, env)`` that ``update`` calls would
-make this a plain import.
+program, K at a time, costs or saves. ``benchmarks/engine_speed.py`` sets whole engine runs against
+the same ceiling (``measure_ceiling`` here is the one place it is measured).
 
 Members are the seeds and schedules of the runner's group (``group_specs``): a group of ``n`` takes
 ``ceil(n / 3)`` seeds of each of the suite's 3 schedules, schedule-major, the first ``n`` of them.
@@ -52,7 +47,6 @@ import os
 import statistics
 import sys
 import time
-import unittest.mock
 from pathlib import Path
 from typing import Any
 
@@ -102,7 +96,8 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
     (members of one task that differ in seed and schedule only); seconds are medians per call.
 
     Returns a JSON-able dict: ``env_id``, ``members``, ``steps_per_call`` (env steps of all members in
-    one rollout), ``update_s``, ``rollout_s``, ``ceiling`` (steps/s), ``call_s``, ``call_rate``,
+    one rollout), ``update_s``, ``rollout_s``, ``ceiling`` (steps/s), ``call_s`` (per update), ``call_rate``,
+    ``updates_per_call`` (the engine call's K),
     ``compile_s`` (the three programs' ahead-of-time lowering and compilation; ``compile_parts_s``
     each) and the raw ``*_times``.
     """
@@ -111,7 +106,8 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
     import numpy as np
 
     from clipdecay.engines.jax import ppo
-    from clipdecay.engines.jax.adapters import config_from_spec, member_of
+    from clipdecay.engines.jax.adapters import config_from_spec, eval_key, member_of
+    from clipdecay.engines.jax.driver import update_plans, default_updates_per_call
     from clipdecay.engines.jax.envs import make_jax_env
 
     spec = specs[0]
@@ -123,9 +119,9 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
     members = stack([member_of(s) for s in specs])
     compile_s: dict[str, float] = {}
 
-    def compiled(name: str, function: Any, *args: Any) -> Any:
+    def compiled(name: str, function: Any, *args: Any, in_axes: Any = 0) -> Any:
         started = time.perf_counter()
-        executable = jax.jit(jax.vmap(function)).lower(*args).compile()
+        executable = jax.jit(jax.vmap(function, in_axes=in_axes)).lower(*args).compile()
         compile_s[name] = time.perf_counter() - started
         return executable
 
@@ -159,50 +155,34 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
     call_learn()  # the first call allocates; not timed
     update_times = _timed(call_learn, repeats)
 
-    # --- the rollout alone: the engine's Program.update with a learn that only consumes the buffer --
-    stubbed = []
-
-    def make_learn_stub(config: ppo.Config) -> Any:
-        stubbed.append(config)
-
-        def learn(learner: Any, rollout: Any, num_timesteps: Any, member: Any, key: Any) -> Any:
-            sink = sum(jnp.sum(x.astype(jnp.float32)) for x in jax.tree.leaves(rollout))
-            zero = jnp.float32(0)
-            info = ppo.UpdateInfo(*([zero] * 9), loss=sink, std=None if config.discrete else zero)
-            return learner, info
-
-        return learn
-
-    with unittest.mock.patch.object(ppo, "make_learn", make_learn_stub):
-        rollout_program = ppo.make_train(config, env)
-    if not stubbed:  # else the "rollout" would silently include the update
-        raise RuntimeError(
-            "ppo.make_train no longer looks up ppo.make_learn, so the rollout cannot be timed apart; "
-            "time it through a rollout function of the engine's own instead"
-        )
-    program = ppo.make_train(config, env)
+    # --- the rollout alone: the engine's own rollout function -----------------------------------
+    program = ppo.make_train(config, env, spec.eval_episodes)
     init = jax.jit(program.init)
     runners = stack([init(member_of(s)) for s in specs])  # one member at a time, as the engine does
-    rollout_only = compiled("rollout", rollout_program.update, runners, members)
-    engine_update = compiled("call", program.update, runners, members)
+    noise_keys, rollout_keys = (jax.random.split(jax.random.PRNGKey(seed), n) for seed in (2, 3))
+    rollout = compiled("rollout", ppo.make_rollout(config, env), runners, noise_keys, rollout_keys)
     state["runner"] = runners
 
     def call_rollout() -> None:
-        state["runner"], out = rollout_only(state["runner"], members)
+        state["runner"], *out = rollout(state["runner"], noise_keys, rollout_keys)
         jax.block_until_ready((state["runner"], out))
 
     call_rollout()
     rollout_times = _timed(call_rollout, repeats)
 
     # --- the engine's compiled call as its driver makes it (with the copy of its outputs) ----------
+    k = default_updates_per_call(config, n, config.n_updates(spec.total_timesteps))
+    plans = update_plans(0, k, k, config.n_steps, 0, 0)
+    eval_keys = jnp.stack([eval_key(s) for s in specs])
+    engine_chunk = compiled("call", program.chunk, runners, members, eval_keys, plans, in_axes=(0, 0, 0, None))
     state["runner"] = runners
 
     def call_engine() -> None:
-        state["runner"], out = engine_update(state["runner"], members)
+        state["runner"], out = engine_chunk(state["runner"], members, eval_keys, plans)
         jax.device_get(out)
 
     call_engine()
-    call_times = _timed(call_engine, repeats)
+    call_times = [seconds / k for seconds in _timed(call_engine, repeats)]  # per update
 
     steps = n * config.rollout_size
     update_s, rollout_s, call_s = (statistics.median(t) for t in (update_times, rollout_times, call_times))
@@ -218,6 +198,7 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
         "rollout_s": rollout_s,
         "ceiling": steps / (update_s + rollout_s),
         "call_s": call_s,
+        "updates_per_call": k,
         "call_rate": steps / call_s,
         "compile_s": sum(compile_s.values()),
         "compile_parts_s": compile_s,
@@ -301,7 +282,8 @@ def main(argv: list[str] | None = None) -> None:
     print(table(results))
     print(
         f"\nceiling = env steps / (update + rollout), each the median of {args.repeats} calls of its own compiled"
-        f" program on {cores} core(s); the engine call is jit(vmap(Program.update)) with its device_get."
+        f" program on {cores} core(s); the engine call is jit(vmap(Program.chunk)) of K updates with its device_get,"
+        " per update."
     )
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
