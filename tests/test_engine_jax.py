@@ -416,6 +416,31 @@ def test_members_that_go_non_finite_in_a_chunk_stop_at_that_update(tmp_path) -> 
         assert rundir.read_evaluations(tmp_path / seed)["timestep"].tolist() == [256, 512]  # not the failed one's
 
 
+@pytest.mark.parametrize(("n_steps", "every"), [(2048, 1250), (32, 128), (64, 40), (3, 2), (5, 1), (16, 16)])
+def test_the_plans_hold_evalcallbacks_schedule(n_steps, every) -> None:
+    """Every vector step count that is a multiple of ``every`` is in exactly one slot of its update's
+    plan, with its step in the rollout; the padding slots of a last, partial chunk plan nothing."""
+    from clipdecay.engines.jax.driver import update_plans
+
+    n_updates, k = 7, 3
+    slots = -(-n_steps // every)
+    planned = []
+    for start in range(0, n_updates, k):
+        plans = update_plans(start, k, n_updates, n_steps, every, slots)
+        assert plans.active.tolist() == [start + slot < n_updates for slot in range(k)]
+        assert not plans.eval_on[~plans.active].any()
+        for slot, j in zip(*np.nonzero(plans.eval_on), strict=True):
+            index = start + slot
+            planned.append((index, int(plans.eval_step[slot, j]), int(plans.eval_call[slot, j])))
+    expected = [
+        (index, step, index * n_steps + step + 1)
+        for index in range(n_updates)
+        for step in range(n_steps)
+        if (index * n_steps + step + 1) % every == 0
+    ]
+    assert planned == expected
+
+
 def test_the_plans_stay_unbatched_so_the_conds_branch() -> None:
     """Under ``vmap`` a ``lax.cond`` on a batched predicate becomes a select that computes both branches:
     every evaluation (and every padding slot's update) would run on every update. The plans are

@@ -303,7 +303,9 @@ def update_plans(start: int, k: int, n_updates: int, n_steps: int, evaluate_ever
     index = start + np.arange(k)
     active = index < n_updates
     first_call = index * n_steps + 1
-    calls = -(-first_call // max(evaluate_every, 1))[:, None] * evaluate_every + evaluate_every * np.arange(slots)
+    # slot j: the j-th multiple of evaluate_every from the update's first call on, if the update reaches it
+    first_multiple = -(-first_call // max(evaluate_every, 1)) * evaluate_every
+    calls = first_multiple[:, None] + evaluate_every * np.arange(slots)
     on = active[:, None] & (calls <= ((index + 1) * n_steps)[:, None])
     return ppo.UpdatePlan(
         active=active,
