@@ -99,6 +99,18 @@ def _parser() -> argparse.ArgumentParser:
         "compress", help="gzip the CSV files of every finished run under a directory (to commit results small)"
     )
     compress.add_argument("runs", type=Path, help="a directory of run directories")
+    compress.add_argument(
+        "--summarize-episodes",
+        action="store_true",
+        help=(
+            "first replace each done run's monitor.csv (one row per training episode) by episodes_by_update.csv "
+            "(one row per PPO update: episodes ended, the sum of their returns, the mean of the last 100), which "
+            "keeps the report's metrics (episodes and curve_mean exactly, mean_all and last100 to float "
+            "rounding) and the last-100 curve at each update; lost for good: each episode's own return, length, "
+            "wall time and env index, so the learning curves become step functions between updates. Failed runs "
+            "keep their monitor.csv."
+        ),
+    )
     return parser
 
 
@@ -106,6 +118,13 @@ def _compress(args: argparse.Namespace) -> int:
     if not args.runs.is_dir():
         raise UsageError(f"runs: {args.runs} is not a directory")
     finished = sorted(path.parent for path in args.runs.rglob(rundir.RESULT_FILE))
+    if args.summarize_episodes:
+        done = [run_dir for run_dir in finished if rundir.is_done(run_dir)]
+        summarized = sum(rundir.summarize_episodes(run_dir) is not None for run_dir in done)
+        print(
+            f"summarized the episodes of {summarized} done run(s) under {args.runs} "
+            f"({len(done) - summarized} already were; {len(finished) - len(done)} failed run(s) left as they are)"
+        )
     written = sum(len(rundir.compress(run_dir)) for run_dir in finished)
     print(f"compressed {written} file(s) in {len(finished)} finished run(s) under {args.runs}")
     return 0
