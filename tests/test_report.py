@@ -569,3 +569,34 @@ def test_the_report_compares_whatever_schedules_the_runs_have_with_constant(tmp_
              "kl-adaptive", "linear-to-0.1"]  # fmt: skip
     colors = schedule_colors(names)
     assert len(set(colors.values())) == len(names) and colors["constant"] == schedule_colors(["constant"])["constant"]
+
+
+def test_a_report_over_summarized_and_full_runs_has_the_numbers_of_the_full_one(tmp_path: Path) -> None:
+    """Committed runs (CartPole 100k steps, Acrobot 1M), some with their episodes summarized per update
+    (rundir.summarize_episodes): the same Table 1 to float rounding, figures and authors' overlays drawn."""
+    repo = Path(__file__).resolve().parents[1]
+    full, mixed = tmp_path / "full", tmp_path / "mixed"
+    for env_id in ("CartPole-v1", "Acrobot-v1"):
+        for schedule in ("constant", "linear"):
+            for seed in range(3):
+                relative = Path("paper-modern/jax", env_id, schedule, f"seed_{seed}")
+                shutil.copytree(repo / "results" / relative, full / relative)
+                shutil.copytree(repo / "results" / relative, mixed / relative)
+                if (seed + (schedule == "linear")) % 2:  # half of the runs of each task, both schedules
+                    rundir.summarize_episodes(mixed / relative)
+    authors = tmp_path / "authors"
+    write_zoo_run(authors, "CartPole-v1", 1, [(1000.0, [(float(r), 10, 0.1 * r) for r in range(1, 60)])])
+    options = {"authors": authors, "reps": 1_000, "aggregate_reps": 100}
+    build_report(full, tmp_path / "full_report", formats=["csv"], **options)
+    written = build_report(mixed, tmp_path / "mixed_report", formats=["csv", "md"], **options)
+    ours, theirs = (pd.read_csv(tmp_path / name / "table1.csv") for name in ("full_report", "mixed_report"))
+    numbers = ours.select_dtypes("number").columns
+    assert len(ours) == 2 * 2 * 5 and list(numbers) == list(theirs.select_dtypes("number").columns)
+    pd.testing.assert_frame_equal(ours.drop(columns=numbers), theirs.drop(columns=numbers))
+    np.testing.assert_allclose(theirs[numbers], ours[numbers], rtol=1e-9, atol=0)
+    runs = pd.read_csv(written["runs_csv"])
+    assert runs["notes"].fillna("").str.contains("episodes_by_update.csv").sum() == 6
+    assert "6 of these 12 runs keep their episodes summarized per update" in written["md"].read_text()
+    for name in ("learning_curves", "authors_paper-modern_jax_CartPole-v1"):
+        stem = name if name.startswith("authors") else f"paper-modern_jax_{name}"
+        assert (written["figures"] / f"{stem}.png").stat().st_size > 1000, stem

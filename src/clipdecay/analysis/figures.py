@@ -1,7 +1,9 @@
 """Figures (matplotlib, drawn and saved with the Agg canvas), one color per schedule in every figure.
 
 * ``learning_curves_figure``: per task, the last-100 mean return against env steps on a common
-  grid, mean over seeds with a 95% bootstrap band (the paper's Fig. 3).
+  grid, mean over seeds with a 95% bootstrap band (the paper's Fig. 3). A run summarized per update
+  (``episodes_by_update.csv``) contributes its last-100 value at the latest update at or before each
+  grid point: a step function at update resolution (``Run.last100_at``).
 * ``clipping_figure``: per task, clip fraction and clip range against the fraction of training
   done (the paper's Fig. 2); only runs with ``updates.csv``.
 * ``iqm_figure`` and ``improvement_figure``: rliable's interval-estimate and
@@ -30,7 +32,7 @@ from matplotlib.figure import Figure
 from rliable import plot_utils
 
 from clipdecay.analysis.load import Run
-from clipdecay.analysis.metrics import last_episodes_mean_at, metric
+from clipdecay.analysis.metrics import metric
 from clipdecay.analysis.stats import columnwise_mean_ci
 from clipdecay.analysis.table import schedule_order, task_order
 
@@ -75,7 +77,7 @@ def _band(ax: Axes, x: np.ndarray, matrix: np.ndarray, schedule: str, color: str
 
 
 def _last100_curve(run: Run, grid: np.ndarray) -> np.ndarray:
-    return last_episodes_mean_at(run.episodes["r"], run.episodes["timestep"], grid)
+    return run.last100_at(grid)  # a step function at update resolution for a summarized run
 
 
 def _mean_curve(ax: Axes, runs: Sequence[Run], grid: np.ndarray, schedule: str, color: str) -> None:
@@ -98,7 +100,9 @@ def learning_curves_figure(runs: Sequence[Run], title: str, points: int = GRID_P
     """Mean over seeds of the last-100 return curve per task and schedule, with a 95% band.
 
     Each run's curve is read at ``points`` evenly spaced step counts up to the task's largest
-    budget; grid points where some run of a schedule has no finished episode yet are not drawn.
+    budget (``Run.last100_at``; for a run summarized per update, the value of its latest update at or
+    before each point, a step function); grid points where some run of a schedule has no finished
+    episode yet (or, summarized, no update yet) are not drawn.
 
     :param runs: runs of one group.
     :param title: the figure title.
@@ -130,7 +134,8 @@ def authors_figure(runs: Sequence[Run], authors: Sequence[Run], title: str, poin
     """One task, one panel per schedule: our mean last-100 curve over seeds with its 95% band (as
     in ``learning_curves_figure``), and each of the authors' runs of that schedule on top (black,
     dashed; a second run of the same schedule dotted), against env steps on a common grid up to the
-    largest budget of either.
+    largest budget of either. Our runs summarized per update are step functions there, as in
+    ``learning_curves_figure``.
 
     :param runs: our runs of one task (one group).
     :param authors: the authors' runs of the same task.

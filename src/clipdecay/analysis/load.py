@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import re
 import zipfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -70,8 +70,17 @@ _TENSORBOARD_UPDATE_TAGS: dict[str, tuple[str, float]] = {
 class Run:
     """One finished training run, whatever its layout.
 
-    ``episodes`` has one row per finished training episode in order of ``timestep`` with columns
-    ``r`` (raw return), ``l`` (length) and ``timestep`` (global env steps when it ended).
+    Its training episodes are held in one of two forms; read them through ``episode_count``,
+    ``returns_summary()`` and ``last100_at(timesteps)``, which take either:
+
+    * ``episodes``: one row per finished training episode in order of ``timestep`` with columns
+      ``r`` (raw return), ``l`` (length) and ``timestep`` (global env steps when it ended); None
+      for a summarized run.
+    * ``episode_summary``: for a clipdecay run whose ``monitor.csv`` was replaced by
+      ``episodes_by_update.csv`` (``rundir.summarize_episodes``), its rows
+      (``rundir.EPISODE_SUMMARY_COLUMNS``: per update, episodes ended, their return sum, the
+      last-100 mean); None otherwise. Such a run's last-100 curve is known at its updates only.
+
     ``updates`` follows ``rundir.UPDATE_COLUMNS`` (None when the layout has none: zoo logs without
     TensorBoard events).
     ``evaluations`` has ``timestep, episode, return, length`` (None when the run did not evaluate).
@@ -85,7 +94,7 @@ class Run:
     seed: int
     path: Path
     source: str
-    episodes: pd.DataFrame
+    episodes: pd.DataFrame | None
     updates: pd.DataFrame | None
     evaluations: pd.DataFrame | None
     curve_grid: np.ndarray
@@ -94,11 +103,44 @@ class Run:
     bootstrap_timeouts: bool | None
     versions: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    episode_summary: pd.DataFrame | None = None
+
+    def __post_init__(self) -> None:
+        if (self.episodes is None) == (self.episode_summary is None):
+            raise ValueError("a Run holds either episodes or episode_summary, exactly one of them")
 
     @property
     def group(self) -> str:
         """The label of the table this run belongs to: ``suite/engine``."""
         return f"{self.suite}/{self.engine}"
+
+    @property
+    def summarized(self) -> bool:
+        """True when the episodes are known per update only (``episode_summary``), not one by one."""
+        return self.episode_summary is not None
+
+    @property
+    def episode_count(self) -> int:
+        """How many training episodes finished."""
+        if self.episodes is not None:
+            return len(self.episodes)
+        return int(self.episode_summary["episodes"].sum())
+
+    def returns_summary(self) -> dict[str, float | int | None]:
+        """``episodes``, ``mean_all`` and ``last100`` of the training returns (``rundir.headline_metrics``;
+        for a summarized run ``rundir.summary_headline_metrics``, equal to float rounding)."""
+        if self.episodes is not None:
+            return rundir.headline_metrics(self.episodes["r"].to_numpy(dtype=float))
+        return rundir.summary_headline_metrics(self.episode_summary)
+
+    def last100_at(self, timesteps: Sequence[float]) -> np.ndarray:
+        """The mean return of the last 100 episodes finished at or before each of ``timesteps`` (NaN
+        before the first). For a summarized run, the value of the latest update at or before each: exact
+        at the updates' timesteps (``curve_grid``), a step function between them
+        (``rundir.summary_last100_at``)."""
+        if self.episodes is not None:
+            return rundir.last_episodes_mean_at(self.episodes["r"], self.episodes["timestep"], timesteps)
+        return rundir.summary_last100_at(self.episode_summary, timesteps)
 
 
 @dataclass(frozen=True)
@@ -162,7 +204,7 @@ def _load_into(folder: Path, loader: Callable[[Path], Run], runs: list[Run], exc
     except (UnreadableRun, OSError, ValueError, KeyError, yaml.YAMLError, zipfile.BadZipFile) as err:
         excluded.append(ExcludedRun(folder, "unreadable", f"{type(err).__name__}: {err}"))
         return
-    if loaded.episodes.empty:
+    if loaded.episode_count == 0:
         excluded.append(ExcludedRun(folder, "unreadable", "no training episode finished"))
         return
     runs.append(loaded)
@@ -180,7 +222,8 @@ class _NotCounted(Exception):
 def load_run_dir(run_dir: Path) -> Run:
     """Read one clipdecay run directory that finished with status ``done``.
 
-    :param run_dir: the directory holding ``spec.json``, ``monitor.csv``, ``result.json`` ...
+    :param run_dir: the directory holding ``spec.json``, ``monitor.csv`` (or, summarized,
+        ``episodes_by_update.csv``: ``Run.episode_summary``), ``result.json`` ...
     :raises UnreadableRun, ValueError, OSError: a file is missing or malformed; a run without
         ``result.json`` or with status ``failed`` raises too (the caller lists it as excluded).
     """
@@ -194,14 +237,19 @@ def load_run_dir(run_dir: Path) -> Run:
         first_line = str(result.get("error") or "no error message").strip().splitlines()
         raise _NotCounted("failed", f"status {result.get('status')!r}: {first_line[0] if first_line else ''}")
     monitor_path = rundir.csv_path(run_dir, rundir.MONITOR_FILE)  # plain or gzipped (rundir.compress)
-    if monitor_path is None:
-        raise UnreadableRun(f"{rundir.MONITOR_FILE} is missing")
-    header = pd.read_csv(monitor_path, skiprows=1, nrows=0)
-    _require_columns(header, ("r", "l", "t", *rundir.MONITOR_EXTRA_COLUMNS), rundir.MONITOR_FILE)
-    monitor = rundir.read_monitor(run_dir)
+    summarized = monitor_path is None and rundir.csv_path(run_dir, rundir.EPISODE_SUMMARY_FILE) is not None
+    if monitor_path is None and not summarized:
+        raise UnreadableRun(f"{rundir.MONITOR_FILE} is missing (and no {rundir.EPISODE_SUMMARY_FILE})")
+    monitor = summary = None
+    if not summarized:
+        header = pd.read_csv(monitor_path, skiprows=1, nrows=0)
+        _require_columns(header, ("r", "l", "t", *rundir.MONITOR_EXTRA_COLUMNS), rundir.MONITOR_FILE)
+        monitor = rundir.read_monitor(run_dir)
     updates = rundir.read_updates(run_dir) if rundir.csv_path(run_dir, rundir.UPDATES_FILE) else None
     notes = []
     if updates is None:
+        if summarized:
+            raise UnreadableRun(f"{rundir.UPDATES_FILE} is missing (an {rundir.EPISODE_SUMMARY_FILE} run needs it)")
         notes.append(f"no {rundir.UPDATES_FILE}: no clip-fraction curve for this run")
         grid = monitor["timestep"].to_numpy(dtype=float)
     else:
@@ -209,6 +257,16 @@ def load_run_dir(run_dir: Path) -> Run:
             updates, ("timestep", "progress_remaining", "clip_range", "clip_fraction"), rundir.UPDATES_FILE
         )
         grid = updates["timestep"].to_numpy(dtype=float)
+    if summarized:
+        summary = rundir.read_episode_summary(run_dir)
+        if not np.array_equal(summary["timestep"].to_numpy(dtype=float), grid):
+            raise UnreadableRun(
+                f"{rundir.EPISODE_SUMMARY_FILE}: its timesteps are not those of {rundir.UPDATES_FILE}"
+            )
+        notes.append(
+            f"episodes summarized per update ({rundir.EPISODE_SUMMARY_FILE}): "
+            "the last-100 curve is known at each update's timestep only"
+        )
     evaluations = rundir.read_evaluations(run_dir)
     if evaluations is not None:
         _require_columns(evaluations, rundir.EVALUATION_COLUMNS, rundir.EVALUATIONS_FILE)
@@ -220,7 +278,7 @@ def load_run_dir(run_dir: Path) -> Run:
         seed=int(spec["seed"]),
         path=run_dir,
         source="clipdecay",
-        episodes=monitor[["r", "l", "timestep"]].reset_index(drop=True),
+        episodes=None if monitor is None else monitor[["r", "l", "timestep"]].reset_index(drop=True),
         updates=updates,
         evaluations=evaluations,
         curve_grid=grid,
@@ -229,6 +287,7 @@ def load_run_dir(run_dir: Path) -> Run:
         bootstrap_timeouts=spec.get("bootstrap_timeouts"),
         versions={str(k): str(v) for k, v in payload.get("versions", {}).items()},
         notes=notes,
+        episode_summary=summary,
     )
 
 

@@ -1,6 +1,10 @@
 """Per-run metrics: the readings of the paper's two Table 1 columns (``docs/analysis.md``).
 
-``mean_all`` and ``last100`` come from ``clipdecay.rundir.headline_metrics`` (defined once there).
+``mean_all`` and ``last100`` come from ``clipdecay.rundir.headline_metrics`` (defined once there), and
+so does the last-100 rolling mean behind ``curve_mean`` (``rundir.last_episodes_mean_at``, re-exported
+here), since a summarized run's ``episodes_by_update.csv`` stores it; a ``Run`` reads both from either
+kind of run (``Run.returns_summary``, ``Run.last100_at``).
+
 The paper does not say which reading its "entire training" column is, so three are computed:
 ``mean_all``, ``curve_mean`` and ``eval_mean``; its "last 100 episodes" column is ``last100``, and
 ``eval_last`` (the final evaluation, rl-zoo3's benchmark reading) is shown beside it.
@@ -14,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from clipdecay import rundir
 from clipdecay.analysis.load import Run
+from clipdecay.rundir import last_episodes_mean_at as last_episodes_mean_at  # re-exported, see above
 
 
 @dataclass(frozen=True)
@@ -51,43 +55,14 @@ def metric(name: str) -> Metric:
     raise KeyError(f"unknown metric {name!r}; known: {', '.join(METRIC_NAMES)}")
 
 
-def last_episodes_mean_at(
-    returns: Sequence[float],
-    episode_timesteps: Sequence[float],
-    at_timesteps: Sequence[float],
-    window: int = rundir.LAST_EPISODES,
-) -> np.ndarray:
-    """The mean return of the last ``window`` episodes finished at or before each of ``at_timesteps``.
+def curve_mean(last100_curve: Sequence[float]) -> float | None:
+    """The mean of a run's last-100 curve read at its grid (``Run.last100_at(run.curve_grid)``: each
+    update's ``timestep`` for clipdecay runs). Grid points before the first finished episode (NaN)
+    are skipped, as SB3 logs no ``ep_rew_mean`` there. None if none is left.
 
-    This is SB3's ``rollout/ep_rew_mean`` read at those step counts. NaN where no episode has
-    finished yet.
-
-    :param returns: episode returns, in order of ``episode_timesteps``.
-    :param episode_timesteps: the global env step at which each episode ended (non-decreasing).
-    :param at_timesteps: the step counts at which to read the rolling mean.
-    :param window: how many of the latest episodes are averaged (100: the paper's and SB3's).
+    :param last100_curve: the rolling mean of the last 100 episodes at each grid point.
     """
-    values = np.asarray(returns, dtype=float)
-    ends = np.asarray(episode_timesteps, dtype=float)
-    finished = np.searchsorted(ends, np.asarray(at_timesteps, dtype=float), side="right")
-    first = np.maximum(finished - window, 0)
-    sums = np.concatenate([[0.0], np.cumsum(values)])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        means = (sums[finished] - sums[first]) / (finished - first)
-    return np.where(finished > 0, means, np.nan)
-
-
-def curve_mean(
-    returns: Sequence[float], episode_timesteps: Sequence[float], grid_timesteps: Sequence[float]
-) -> float | None:
-    """The mean over ``grid_timesteps`` of the last-100 rolling mean (grid points before the first
-    finished episode are skipped, as SB3 logs no ``ep_rew_mean`` there). None if none is left.
-
-    :param returns: episode returns, in order of ``episode_timesteps``.
-    :param episode_timesteps: the global env step at which each episode ended.
-    :param grid_timesteps: where the curve is read: each update's ``timestep`` for clipdecay runs.
-    """
-    curve = last_episodes_mean_at(returns, episode_timesteps, grid_timesteps)
+    curve = np.asarray(last100_curve, dtype=float)
     curve = curve[~np.isnan(curve)]
     return float(curve.mean()) if curve.size else None
 
@@ -105,16 +80,18 @@ def evaluation_metrics(evaluations: pd.DataFrame | None) -> dict[str, float | No
 
 
 def run_metrics(run: Run) -> dict[str, float | int | None]:
-    """Every metric of ``METRICS`` for one run, plus its episode count.
+    """Every metric of ``METRICS`` for one run, plus its episode count. A run whose episodes are
+    summarized per update (``episodes_by_update.csv``) gives the same values as with its
+    ``monitor.csv``: ``episodes`` and ``curve_mean`` exactly, ``mean_all`` and ``last100`` to float
+    rounding (``rundir.summary_headline_metrics``).
 
     :param run: a loaded run.
     """
-    returns = run.episodes["r"].to_numpy(dtype=float)
-    headline = rundir.headline_metrics(returns)
+    headline = run.returns_summary()
     return {
         "episodes": headline["episodes"],
         "mean_all": headline["mean_all"],
-        "curve_mean": curve_mean(returns, run.episodes["timestep"].to_numpy(dtype=float), run.curve_grid),
+        "curve_mean": curve_mean(run.last100_at(run.curve_grid)),
         "last100": headline["last100"],
         **evaluation_metrics(run.evaluations),
     }

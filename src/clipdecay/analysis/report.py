@@ -407,6 +407,12 @@ FIGURE_CAPTIONS = {
         "stratified bootstrap intervals (rliable)."
     ),
 }
+SUMMARIZED_NOTE = (
+    "{summarized} of these {runs} runs keep their episodes summarized per update (episodes_by_update.csv, "
+    "clipdecay compress --summarize-episodes): their last-100 curve is known at each update only, so in the "
+    "learning curves it is a step function at update resolution (each update's value until the next). Their "
+    "metrics are those of their full episode logs."
+)
 AUTHORS_CAPTION = (
     "{task}: per schedule, our mean return of the last 100 training episodes over seeds with its 95% bootstrap "
     "band, and the authors' single run (black, dashed), against env steps. The authors' steps are those of their "
@@ -694,6 +700,9 @@ def _document(contents: ReportContents) -> list[Block]:
             ]
         blocks.append(Heading("Figures", 3))
         blocks += [Figure(name, paths, FIGURE_CAPTIONS[name]) for name, paths in analysis.figures.items()]
+        summarized = sum(run.summarized for run in analysis.runs)
+        if summarized:
+            blocks.append(Paragraph(SUMMARIZED_NOTE.format(summarized=summarized, runs=len(analysis.runs))))
         missing = _no_updates(analysis, loaded.root)
         if missing:
             blocks.append(
