@@ -1,14 +1,24 @@
 """How a grid scales with workers, and what the Ray executor costs against the local one.
 
-The same grid (the quick suite's CartPole, the paper's settings, 2 schedules x ``--seeds`` seeds) is
-run three times into fresh directories: local executor with 1 worker, local with 2, Ray (a local
-instance started by the runner) with 2 CPUs. Printed: wall seconds, aggregate env steps/s, the
-speed-up of 2 workers over 1 (goal on 2 cores: >= 1.8x) and Ray's wall time over local's at the same
-parallelism, with and without Ray's start-up. Every run of the three grids must give the same
-returns (same specs, same seeds), which is checked, so the three timings are of the same work.
+The same grid (by default the quick suite's CartPole, the paper's settings, 2 schedules x ``--seeds``
+seeds, sb3 engine) is run into fresh directories once per ``--configs`` entry: local executor with 1
+worker, local with 2, Ray (a local instance started by the runner) with 2 CPUs. Printed: wall
+seconds, aggregate env steps/s, the speed-up of 2 workers over 1 (goal on 2 cores: >= 1.8x) and Ray's
+wall time over local's at the same parallelism, with and without Ray's start-up. Every run of the
+grids must give the same returns (same specs, same seeds), which is checked, so the timings are of
+the same work. Wall time includes each worker's start-up and, on the jax engine, its compile.
+
+With ``--engine jax`` a JAX task's grid is one group, which the runner cuts into one part per worker
+(README, "Running a grid"); a host-stepped task (``--suite paper --env HopperBulletEnv-v0``) runs one
+job per spec on either engine, so ``--engine sb3`` and ``--engine jax`` on it compare the engines on
+the same grid.
 
     .venv/bin/python benchmarks/grid_scaling.py               # 8 runs of 50k steps, ~3 min
     .venv/bin/python benchmarks/grid_scaling.py --seeds 2 --timesteps 8192   # a quick look
+    .venv/bin/python benchmarks/grid_scaling.py --engine jax --schedules constant linear exponential \
+        --seeds 10 --timesteps 100000 --configs local-1 local-2        # a one-task group of 30 split on 2 cores
+    .venv/bin/python benchmarks/grid_scaling.py --suite paper --env HopperBulletEnv-v0 --seeds 3 \
+        --timesteps 16384 --engine jax --configs local-2               # 6 Hopper runs on 2 cores
 """
 
 from __future__ import annotations
@@ -20,6 +30,13 @@ from pathlib import Path
 
 from clipdecay import rundir, runner
 from clipdecay.spec import load_suite
+
+
+CONFIGS = {
+    "local-1": {"workers": 1},
+    "local-2": {"workers": 2},
+    "ray-2": {"executor": "ray", "workers": 2},
+}
 
 
 def timed_grid(specs, out: Path, **options) -> float:
@@ -42,42 +59,49 @@ def ray_start_seconds(cpus: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=4, help="seeds per schedule (2 schedules)")
+    parser.add_argument("--suite", default="quick", help="the suite of the grid's specs")
+    parser.add_argument("--env", default="CartPole-v1", help="the task of the grid")
+    parser.add_argument("--schedules", nargs="+", default=["constant", "linear"], help="schedules of the suite")
+    parser.add_argument("--seeds", type=int, default=4, help="seeds per schedule")
     parser.add_argument("--timesteps", type=int, default=50_000, help="env steps per run")
+    parser.add_argument("--engine", default=None, help="training engine (default: the suite's)")
+    parser.add_argument("--configs", nargs="+", choices=list(CONFIGS), default=list(CONFIGS),
+                        help="executor-workers combinations to time")  # fmt: skip
     args = parser.parse_args()
 
-    specs = load_suite("quick").expand(
-        schedules=["constant", "linear"],
+    specs = load_suite(args.suite).expand(
+        envs=[args.env],
+        schedules=args.schedules,
         seeds=range(args.seeds),
         overrides={"total_timesteps": args.timesteps, "eval_freq": 0},
+        engine=args.engine,
     )
     steps = sum(spec.total_timesteps for spec in specs)
     with tempfile.TemporaryDirectory(prefix="grid-scaling-") as scratch:
-        outs = {name: Path(scratch) / name for name in ("local-1", "local-2", "ray-2")}
-        walls = {
-            "local-1": timed_grid(specs, outs["local-1"], workers=1),
-            "local-2": timed_grid(specs, outs["local-2"], workers=2),
-            "ray-2": timed_grid(specs, outs["ray-2"], executor="ray", workers=2),
-        }
-        for spec in specs:  # the same work in all three: identical returns, run by run
-            reference = rundir.read_monitor(spec.run_dir(outs["local-1"]))["r"].tolist()
-            for name in ("local-2", "ray-2"):
+        outs = {name: Path(scratch) / name for name in args.configs}
+        walls = {name: timed_grid(specs, outs[name], **CONFIGS[name]) for name in args.configs}
+        first = args.configs[0]
+        for spec in specs:  # the same work in every config: identical returns, run by run
+            reference = rundir.read_monitor(spec.run_dir(outs[first]))["r"].tolist()
+            for name in args.configs[1:]:
                 assert rundir.read_monitor(spec.run_dir(outs[name]))["r"].tolist() == reference, (name, spec)
-    ray_start = ray_start_seconds(2)
 
-    print(f"grid: {len(specs)} runs of CartPole-v1 x {args.timesteps} env steps ({steps} in all)\n")
+    print(f"grid: {len(specs)} runs of {args.env} ({specs[0].engine} engine) x {args.timesteps} env steps ({steps} in all)\n")
     print("| executor | workers | wall s | env steps/s |")
     print("|---|---|---|---|")
     for name, wall in walls.items():
         executor, workers = name.split("-")
         print(f"| {executor} | {workers} | {wall:.1f} | {steps / wall:,.0f} |")
     print()
-    print(f"speed-up, 2 workers over 1 (local): {walls['local-1'] / walls['local-2']:.2f}x (goal >= 1.8x)")
-    print(f"Ray over local at 2 workers, wall time: {walls['ray-2'] / walls['local-2']:.3f}x")
-    print(
-        f"Ray over local without Ray's start/stop ({ray_start:.1f} s): "
-        f"{(walls['ray-2'] - ray_start) / walls['local-2']:.3f}x"
-    )
+    if "local-1" in walls and "local-2" in walls:
+        print(f"speed-up, 2 workers over 1 (local): {walls['local-1'] / walls['local-2']:.2f}x (goal >= 1.8x)")
+    if "ray-2" in walls and "local-2" in walls:
+        ray_start = ray_start_seconds(2)
+        print(f"Ray over local at 2 workers, wall time: {walls['ray-2'] / walls['local-2']:.3f}x")
+        print(
+            f"Ray over local without Ray's start/stop ({ray_start:.1f} s): "
+            f"{(walls['ray-2'] - ray_start) / walls['local-2']:.3f}x"
+        )
 
 
 if __name__ == "__main__":
