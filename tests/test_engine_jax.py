@@ -192,6 +192,64 @@ def test_distributions_against_sb3(kind) -> None:
     np.testing.assert_allclose(ppo.mode(ours), sb3.mode().numpy(), rtol=1e-6)
 
 
+@pytest.mark.parametrize("schedule", ["constant", "exponential"])
+def test_whole_updates_equal_sb3_train_from_the_same_parameters_and_rollout(schedule) -> None:
+    """PPO.train against ``ppo.make_learn``: the paper's CartPole spec, whose one minibatch is the
+    whole rollout (batch_size 256 = 8 envs x 32 steps), so SB3's shuffle cannot change the loss. SB3
+    collects each rollout; both engines then run a whole update (GAE, 20 epochs, Adam, gradient
+    clipping, the clip and learning-rate schedules) from the same parameters, and SB3 goes on from
+    ours, so each update is compared from one point. Adam's moments are each engine's own."""
+    from clipdecay.engines.jax.adapters import config_from_spec, member_of
+    from clipdecay.engines.jax.sb3_model import policy_state_dict
+    from clipdecay.engines.sb3 import build_model
+    from clipdecay.engines.vec_env import make_vec_env
+
+    suite = load_suite("paper")
+    spec = suite.spec("CartPole-v1", schedule, 0, engine="jax")
+    config = config_from_spec(spec, 4, True, 2, (), ())
+    assert config.batch_size == config.rollout_size, "the test needs one minibatch per epoch"
+    member = member_of(spec)
+    learner = ppo.init_learner(config, jax.random.PRNGKey(0), member.clip_range)
+    model = build_model(spec.model_copy(update={"engine": "sb3"}), make_vec_env(spec))
+    model.policy.load_state_dict(policy_state_dict(config, jax.device_get(learner.params)))
+    total, callback = model._setup_learn(spec.total_timesteps, None, True, "PPO", False)
+    callback.on_training_start(locals(), globals())
+    learn = jax.jit(ppo.make_learn(config))
+    for update in range(3):
+        model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=model.n_steps)
+        model._update_current_progress_remaining(model.num_timesteps, total)
+        buffer = model.rollout_buffer
+        with torch.no_grad():
+            last_values = model.policy.predict_values(torch.as_tensor(model._last_obs)).numpy().ravel()
+        rollout = ppo.Rollout(
+            obs=jnp.asarray(buffer.observations),
+            actions=jnp.asarray(buffer.actions[..., 0], jnp.int32),
+            rewards=jnp.asarray(buffer.rewards),
+            episode_starts=jnp.asarray(buffer.episode_starts),
+            values=jnp.asarray(buffer.values),
+            log_probs=jnp.asarray(buffer.log_probs),
+            last_values=jnp.asarray(last_values),
+            last_dones=jnp.asarray(model._last_episode_starts, jnp.float32),
+        )
+        learner, info = learn(learner, rollout, jnp.int32(model.num_timesteps), member, jax.random.PRNGKey(update))
+        model.train()
+        logged = model.logger.name_to_value
+        ours = policy_state_dict(config, jax.device_get(learner.params))
+        for name, tensor in model.policy.state_dict().items():
+            np.testing.assert_allclose(ours[name].numpy(), tensor.numpy(), rtol=1e-4, atol=1e-5, err_msg=name)
+        for ours_value, sb3_key, sign in (
+            (info.clip_range, "train/clip_range", 1.0),
+            (info.learning_rate, "train/learning_rate", 1.0),
+            (info.entropy, "train/entropy_loss", -1.0),
+            (info.policy_loss, "train/policy_gradient_loss", 1.0),
+            (info.value_loss, "train/value_loss", 1.0),
+            (info.clip_fraction, "train/clip_fraction", 1.0),
+            (info.approx_kl, "train/approx_kl", 1.0),
+        ):
+            assert float(ours_value) == pytest.approx(sign * logged[sb3_key], rel=1e-4, abs=1e-6), sb3_key
+        model.policy.load_state_dict(ours)  # the next update starts from one point in both
+
+
 def test_schedules_in_jax_match_the_schedule_classes() -> None:
     from clipdecay.schedules import ConstantClip, CosineClip, ExponentialClip, KLAdaptiveClip, LinearClip, StepClip
 
