@@ -435,6 +435,34 @@ def test_compare_schedules_on_tiny_inputs(ours, theirs, difference, interval, im
         assert 0.0 <= row["improvement_low"] <= improvement <= row["improvement_high"] <= 1.0
 
 
+def test_versus_baseline_compares_each_schedule_with_constant_per_task_and_metric() -> None:
+    rows = [("T", "constant", seed, value) for seed, value in enumerate(CONSTANT_SEEDS)]
+    rows += [("T", "linear", seed, value) for seed, value in enumerate(LINEAR_SEEDS)]  # +6 [2, 10], above 0
+    rows += [("T", "cosine", seed, value) for seed, value in enumerate([-8.0, -8.0, -2.0])]  # -8 [-12, -4]
+    rows += [("T", "step", seed, value) for seed, value in enumerate(CONSTANT_SEEDS)]  # the same seeds: 0
+    rows += [("U", "constant", 0, 1.0), ("U", "step", 0, 2.0)]  # one seed each: no interval
+    table = _table(rows).assign(group="schedules/jax")
+    versus = stats.versus_baseline(table, metrics=["last100"], reps=10_000, aggregate_reps=500)
+    got = versus.set_index(["env_id", "schedule"])
+    assert set(got.index) == {("T", "linear"), ("T", "cosine"), ("T", "step"), ("U", "step")}
+    assert set(versus["versus"]) == {"constant"} and set(versus["metric"]) == {"last100"}
+    assert got.loc[("T", "linear"), ["difference", "ci_low", "ci_high"]].tolist() == pytest.approx([6.0, 2.0, 10.0])
+    assert got.loc[("T", "cosine"), ["difference", "ci_low", "ci_high"]].tolist() == pytest.approx([-8.0, -12.0, -4.0])
+    assert got.loc[("T", "linear"), "improvement"] == pytest.approx(8 / 9)
+    assert got.loc[("T", "cosine"), "improvement"] == pytest.approx(0.0)
+    assert got["verdict"].to_dict() == {
+        ("T", "linear"): "better",
+        ("T", "cosine"): "worse",
+        ("T", "step"): "not distinguishable",
+        ("U", "step"): "not testable",
+    }
+
+
+def test_versus_baseline_without_the_baseline_is_empty() -> None:
+    table = _table([("T", "linear", 0, 1.0), ("T", "linear", 1, 2.0)]).assign(group="g")
+    assert stats.versus_baseline(table, metrics=["last100"]).empty
+
+
 def test_compare_schedules_without_the_schedule_is_empty() -> None:
     assert stats.compare_schedules({"constant": [1.0, 2.0]}, "linear").empty
 

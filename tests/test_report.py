@@ -563,6 +563,15 @@ def test_the_report_compares_whatever_schedules_the_runs_have_with_constant(tmp_
     assert set(aggregates[aggregates["statistic"] == "iqm"]["schedule"]) == set(bases)
     cells = pd.read_csv(written["csv"])
     assert set(cells[cells["group"] == "schedules/jax"]["schedule"]) == set(bases)
+    versus = pd.read_csv(written["versus_csv"])  # seeds 0..2 apart by 5: every interval clear of 0
+    assert set(zip(versus["env_id"], versus["schedule"], strict=True)) == {
+        (env_id, schedule) for env_id in ("CartPole-v1", "Pendulum-v0") for schedule in ("cosine", "kl-adaptive")
+    }
+    last = versus[versus["metric"] == "last100"].set_index(["env_id", "schedule"])
+    assert last.loc[("Pendulum-v0", "cosine"), "difference"] == pytest.approx(5.0)
+    assert set(last.xs("cosine", level="schedule")["verdict"]) == {"better"}
+    assert set(last.xs("kl-adaptive", level="schedule")["verdict"]) == {"worse"}
+    assert "### Each schedule against constant" in written["md"].read_text()
     for name in ("learning_curves", "clipping", "iqm", "improvement"):
         assert (written["figures"] / f"schedules_jax_{name}.png").stat().st_size > 1000
     names = ["constant", "linear", "exponential", "exponential-0.95", "exponential-0.999", "cosine", "step",

@@ -12,7 +12,15 @@ from clipdecay.analysis import build_report
 
 REPO = Path(__file__).resolve().parents[1]
 AUTHORS = REPO.parent / "shared" / "paper" / "authors-logs" / "ppo"  # beside the clone, as in CI
-COMPARED = ("table1.csv", "verdicts.csv", "aggregates.csv", "authors_percentiles.csv", "runs.csv", "excluded.csv")
+COMPARED = (
+    "table1.csv",
+    "verdicts.csv",
+    "aggregates.csv",
+    "versus_constant.csv",
+    "authors_percentiles.csv",
+    "runs.csv",
+    "excluded.csv",
+)
 
 
 @pytest.mark.slow

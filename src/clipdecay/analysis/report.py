@@ -9,7 +9,7 @@ one set of figures per group), compares groups when there are several, and write
 
 Both are rendered from one list of blocks (``_document``: headings, paragraphs, tables, figures).
 * ``csv``:  ``table1.csv``, ``verdicts.csv``, ``aggregates.csv``, ``normalization_bounds.csv``,
-  ``runs.csv``, ``excluded.csv``; with several groups ``differences.csv``; with ``authors``
+  ``runs.csv``, ``excluded.csv``, ``versus_constant.csv``; with several groups ``differences.csv``; with ``authors``
   ``authors_percentiles.csv``; with ``reference`` ``reference_check.csv``
 * ``tex``:  ``table1.tex`` (one LaTeX table per group)
 
@@ -42,11 +42,14 @@ from clipdecay.analysis.stats import (
     BOUND_COLUMNS,
     CONFIDENCE,
     DEFAULT_SEED,
+    BASELINE,
     PERCENTILE_COLUMNS,
+    VERSUS_BASELINE_COLUMNS,
     aggregate_estimates,
     group_differences,
     run_percentiles,
     summarize,
+    versus_baseline,
 )
 from clipdecay.analysis.table import (
     ABOVE,
@@ -83,6 +86,13 @@ VERDICT_NOTE = (
     "bootstrap interval. With fewer than 2 seeds there is no interval (not testable). Claims on tasks "
     "without runs are not listed."
 )
+VERSUS_BASELINE_NOTE = (
+    f"Every schedule against {BASELINE}, per task and reading: the difference of means (schedule − {BASELINE}) "
+    "with its 95% two-sample percentile bootstrap interval, and rliable's probability of improvement "
+    f"P(schedule > {BASELINE}), the chance that a seed of the schedule beats a seed of {BASELINE} (ties one "
+    "half), with its 95% bootstrap interval. ▲ marks a difference whose interval lies above 0 (better than "
+    f"{BASELINE}), ▼ one below 0 (worse); versus_constant.csv has the numbers."
+)
 AUTHORS_METRICS: tuple[str, ...] = ("mean_all", "last100")
 
 
@@ -106,9 +116,10 @@ def file_safe(label: str) -> str:
 class GroupAnalysis:
     """Everything reported for one ``suite/engine`` group of runs.
 
-    ``authors``: where each of the paper authors' runs falls among this group's seeds
-    (``stats.run_percentiles``), None when no authors' runs were given; ``authors_figures``: the
-    figure of each task with the authors' runs drawn on ours.
+    ``versus_baseline``: each schedule against constant per task and metric
+    (``stats.versus_baseline``); ``authors``: where each of the paper authors' runs falls among this
+    group's seeds (``stats.run_percentiles``), None when no authors' runs were given;
+    ``authors_figures``: the figure of each task with the authors' runs drawn on ours.
     """
 
     group: str
@@ -118,6 +129,7 @@ class GroupAnalysis:
     verdicts: pd.DataFrame
     aggregates: pd.DataFrame
     bounds: pd.DataFrame
+    versus_baseline: pd.DataFrame
     figures: dict[str, dict[str, Path]] = field(default_factory=dict)
     authors: pd.DataFrame | None = None
     authors_figures: dict[str, dict[str, Path]] = field(default_factory=dict)
@@ -192,6 +204,7 @@ def analyze_group(
         ),
         aggregates=_concat(aggregate_parts, AGGREGATE_COLUMNS),
         bounds=_concat(bound_parts, BOUND_COLUMNS),
+        versus_baseline=versus_baseline(runs_table, reps=reps, aggregate_reps=aggregate_reps, seed=seed),
     )
 
 
@@ -518,6 +531,36 @@ def _aggregate_table(analysis: GroupAnalysis) -> pd.DataFrame:
     return frame[["metric", "statistic", "schedule", "estimate", "interval", "n_runs_per_task", "tasks"]]
 
 
+def _versus_baseline_table(versus: pd.DataFrame) -> pd.DataFrame:
+    """Rows reading x schedule, columns tasks; each cell the difference and P(> constant), marked."""
+    frame = versus.copy()
+    marks = {"better": " ▲", "worse": " ▼"}
+    frame["cell"] = [
+        f"{d:+.1f} "
+        + ("(no interval)" if pd.isna(lo) else f"[{lo:+.1f}, {hi:+.1f}]")
+        + f"{marks.get(verdict, '')} · P {p:.2f}"
+        + ("" if pd.isna(plo) else f" [{plo:.2f}, {phi:.2f}]")
+        for d, lo, hi, verdict, p, plo, phi in zip(
+            frame["difference"],
+            frame["ci_low"],
+            frame["ci_high"],
+            frame["verdict"],
+            frame["improvement"],
+            frame["improvement_low"],
+            frame["improvement_high"],
+            strict=True,
+        )
+    ]
+    wide = frame.pivot_table(index=["metric", "schedule"], columns="env_id", values="cell", aggfunc="first")
+    rank = {m.name: i for i, m in enumerate(METRICS)}
+    schedules = {name: i for i, name in enumerate(schedule_order(frame["schedule"].unique()))}
+    wide = wide.reset_index().sort_values(
+        ["metric", "schedule"], key=lambda c: c.map(rank) if c.name == "metric" else c.map(schedules)
+    )
+    wide = wide.rename(columns={"metric": "reading"})
+    return wide[["reading", "schedule", *task_order(frame["env_id"].unique())]].fillna("")
+
+
 def _difference_table(differences: pd.DataFrame) -> pd.DataFrame:
     """Rows comparison x reading x schedule, columns tasks; ``*`` marks an interval excluding 0."""
     frame = differences.copy()
@@ -691,6 +734,12 @@ def _document(contents: ReportContents) -> list[Block]:
             Table(_quote_table(analysis)),
             Table(_verdict_table(analysis)),
         ]
+        if not analysis.versus_baseline.empty:
+            blocks += [
+                Heading(f"Each schedule against {BASELINE}", 3),
+                Paragraph(VERSUS_BASELINE_NOTE, note=True),
+                Table(_versus_baseline_table(analysis.versus_baseline)),
+            ]
         if not analysis.aggregates.empty:
             blocks += [
                 Heading("Across tasks", 3),
@@ -865,6 +914,10 @@ def _write_csvs(out_dir: Path, contents: ReportContents) -> dict[str, Path]:
         "verdicts_csv": ("verdicts.csv", _concat([a.verdicts for a in analyses], VERDICT_COLUMNS)),
         "aggregates_csv": ("aggregates.csv", _concat([a.aggregates for a in analyses], AGGREGATE_COLUMNS)),
         "bounds_csv": ("normalization_bounds.csv", _concat([a.bounds for a in analyses], BOUND_COLUMNS)),
+        "versus_csv": (
+            "versus_constant.csv",
+            _concat([a.versus_baseline for a in analyses], VERSUS_BASELINE_COLUMNS),
+        ),
         "runs_csv": (
             "runs.csv",
             runs_table.merge(

@@ -476,6 +476,63 @@ def compare_schedules(
     return pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
 
 
+VERSUS_BASELINE_COLUMNS: tuple[str, ...] = ("group", "env_id", "metric", *COMPARISON_COLUMNS, "verdict")
+
+
+def versus_baseline(
+    runs_table: pd.DataFrame,
+    baseline: str = BASELINE,
+    metrics: Sequence[str] = METRIC_NAMES,
+    confidence: float = CONFIDENCE,
+    reps: int = BOOTSTRAP_REPS,
+    aggregate_reps: int = AGGREGATE_REPS,
+    seed: int = DEFAULT_SEED,
+) -> pd.DataFrame:
+    """Every schedule of a group against ``baseline``, per task and metric: ``compare_schedules`` of
+    the pair (mean(schedule) - mean(baseline) with its interval; P(schedule > baseline) with its
+    interval). The schedules are the runs' own, whatever they are named.
+
+    ``verdict``: ``better`` when the difference's interval lies above 0, ``worse`` when below,
+    ``not distinguishable`` when it contains 0, ``not testable`` without an interval (fewer than 2
+    seeds on a side).
+
+    :param runs_table: one group's runs (``metrics.metrics_table`` rows).
+    :param baseline: the schedule every other is compared with.
+    :param metrics: metric columns.
+    :param confidence: coverage of the intervals.
+    :param reps: resamples of the difference interval.
+    :param aggregate_reps: resamples of the probability-of-improvement interval.
+    :param seed: seed of every bootstrap.
+    :returns: rows of ``VERSUS_BASELINE_COLUMNS``; none when ``baseline`` has no runs.
+    """
+    rows = []
+    for (group, env_id), task_runs in runs_table.groupby(["group", "env_id"], sort=True):
+        for name in metrics:
+            cell = task_runs.dropna(subset=[name])
+            values = {s: cell.loc[cell["schedule"] == s, name].to_numpy(dtype=float) for s in cell["schedule"].unique()}
+            if baseline not in values:
+                continue
+            for schedule in (s for s in values if s != baseline):
+                pair = compare_schedules(
+                    {schedule: values[schedule], baseline: values[baseline]},
+                    schedule,
+                    confidence=confidence,
+                    reps=reps,
+                    aggregate_reps=aggregate_reps,
+                    seed=seed,
+                )
+                for row in pair.to_dict("records"):
+                    rows.append({"group": group, "env_id": env_id, "metric": name, **row, "verdict": _verdict(row)})
+    return pd.DataFrame(rows, columns=list(VERSUS_BASELINE_COLUMNS))
+
+
+def _verdict(comparison: Mapping[str, float]) -> str:
+    low, high = comparison["ci_low"], comparison["ci_high"]
+    if np.isnan(low):
+        return "not testable"
+    return "better" if low > 0 else ("worse" if high < 0 else "not distinguishable")
+
+
 PERCENTILE_COLUMNS: tuple[str, ...] = (
     "group",
     "env_id",
