@@ -3,21 +3,28 @@
 For each task (``--envs``; the ``paper`` suite's spec, or ``--suite``) and each group size
 (``--members``; 1 is a single run, 30 is the runner's group of 3 schedules x 10 seeds), three
 programs are built from the engine's own functions and timed apart, each compiled ahead of time and
-then called ``--repeats`` times (the median is reported):
+then called ``--repeats`` times (the median is reported). Each runs K updates' worth of its part in
+one call, as the engine does (K from ``driver.default_updates_per_call`` for the spec's budget), so
+that none of the three pays a call's dispatch per update; every time is reported per update (call
+seconds / K):
 
-* **update**: ``jit(vmap(ppo.make_learn(config)))``, PPO.train on one filled buffer per member (GAE,
-  ``n_epochs`` x ``n_minibatches`` Adam steps of both MLPs), on a rollout of random data of the real
-  shapes and dtypes (the cost of these fixed-shape matmuls does not depend on the values);
-* **rollout**: the env step with acting, ``n_steps`` x ``n_envs`` per member:
-  ``jit(vmap(ppo.make_rollout(config, env)))``, the engine's own rollout function (the one its
-  update calls), i.e. its ``lax.scan`` of ``act`` + ``vmap(env.step)`` + Monitor + VecNormalize +
-  time-limit bootstrap, then ``V(last obs)``; every output is waited for, so XLA can drop none of it;
+* **update**: ``jit(vmap(scan K x ppo.make_learn(config)))``, PPO.train on one filled buffer per
+  member (GAE, ``n_epochs`` x ``n_minibatches`` Adam steps of both MLPs), K times in a ``lax.scan``
+  that carries the learner, on a rollout of random data of the real shapes and dtypes (the cost of
+  these fixed-shape matmuls does not depend on the values);
+* **rollout**: the env step with acting, ``n_steps`` x ``n_envs`` per member, K times:
+  ``jit(vmap(scan K x ppo.make_rollout(config, env)))``, the engine's own rollout function (the one
+  its update calls), i.e. its ``lax.scan`` of ``act`` + ``vmap(env.step)`` + Monitor + VecNormalize +
+  time-limit bootstrap, then ``V(last obs)``; every output is stacked and waited for, so XLA can drop
+  none of it;
 * **engine call**: ``jit(vmap(Program.chunk))`` as the engine's driver compiles it, K updates per call
-  (K from ``driver.default_updates_per_call`` for the spec's budget, evaluation off), with the
-  device-to-host copy of its outputs that the driver makes (``jax.device_get``), but no files and no
-  Python loop; its time is reported per update (call seconds / K).
+  (evaluation off), with the device-to-host copy of its outputs that the driver makes
+  (``jax.device_get``), but no files and no Python loop.
 
-    ceiling steps/s = members x n_steps x n_envs / (update seconds + rollout seconds)
+    ceiling steps/s = members x n_steps x n_envs / (update seconds + rollout seconds), per update
+
+Rollout and update run one after the other on one thread, so the engine call can reach the ceiling
+only by doing nothing else; above 100% is timing noise.
 
 "call % of ceiling" is the engine call's rate against it: what fusing rollout and update into one
 program, K at a time, costs or saves. ``benchmarks/engine_speed.py`` sets whole engine runs against
@@ -96,8 +103,8 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
     (members of one task that differ in seed and schedule only); seconds are medians per call.
 
     Returns a JSON-able dict: ``env_id``, ``members``, ``steps_per_call`` (env steps of all members in
-    one rollout), ``update_s``, ``rollout_s``, ``ceiling`` (steps/s), ``call_s`` (per update), ``call_rate``,
-    ``updates_per_call`` (the engine call's K),
+    one rollout), ``update_s``, ``rollout_s`` (per update), ``ceiling`` (steps/s), ``call_s`` (per
+    update), ``call_rate``, ``updates_per_call`` (K, of all three programs),
     ``compile_s`` (the three programs' ahead-of-time lowering and compilation; ``compile_parts_s``
     each) and the raw ``*_times``.
     """
@@ -145,33 +152,50 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
     learners = stack([ppo.init_learner(config, jax.random.PRNGKey(s.seed), member_of(s).clip_range) for s in specs])
     num_timesteps = jnp.full(n, config.rollout_size, jnp.int32)
     keys = jax.random.split(jax.random.PRNGKey(1), n)
-    learn = compiled("update", ppo.make_learn(config), learners, rollout, num_timesteps, members, keys)
+    k = default_updates_per_call(config, n, config.n_updates(spec.total_timesteps))
+    learn = ppo.make_learn(config)
+
+    def learn_k(learner: Any, buffer: Any, timesteps: Any, member: Any, key: Any) -> Any:
+        def one_update(learner: Any, index: Any) -> Any:
+            return learn(learner, buffer, timesteps, member, jax.random.fold_in(key, index))
+
+        return jax.lax.scan(one_update, learner, jnp.arange(k))
+
+    learn_many = compiled("update", learn_k, learners, rollout, num_timesteps, members, keys)
     state = {"learner": learners}
 
     def call_learn() -> None:
-        state["learner"], info = learn(state["learner"], rollout, num_timesteps, members, keys)
+        state["learner"], info = learn_many(state["learner"], rollout, num_timesteps, members, keys)
         jax.block_until_ready((state["learner"], info))
 
     call_learn()  # the first call allocates; not timed
-    update_times = _timed(call_learn, repeats)
+    update_times = [seconds / k for seconds in _timed(call_learn, repeats)]
 
     # --- the rollout alone: the engine's own rollout function -----------------------------------
     program = ppo.make_train(config, env, spec.eval_episodes)
     init = jax.jit(program.init)
     runners = stack([init(member_of(s)) for s in specs])  # one member at a time, as the engine does
     noise_keys, rollout_keys = (jax.random.split(jax.random.PRNGKey(seed), n) for seed in (2, 3))
-    rollout = compiled("rollout", ppo.make_rollout(config, env), runners, noise_keys, rollout_keys)
+    collect = ppo.make_rollout(config, env)
+
+    def rollout_k(runner: Any, noise_key: Any, rollout_key: Any) -> Any:
+        def one_rollout(runner: Any, index: Any) -> Any:
+            runner, *out = collect(runner, jax.random.fold_in(noise_key, index), jax.random.fold_in(rollout_key, index))
+            return runner, out
+
+        return jax.lax.scan(one_rollout, runner, jnp.arange(k))
+
+    rollout_many = compiled("rollout", rollout_k, runners, noise_keys, rollout_keys)
     state["runner"] = runners
 
     def call_rollout() -> None:
-        state["runner"], *out = rollout(state["runner"], noise_keys, rollout_keys)
+        state["runner"], out = rollout_many(state["runner"], noise_keys, rollout_keys)
         jax.block_until_ready((state["runner"], out))
 
     call_rollout()
-    rollout_times = _timed(call_rollout, repeats)
+    rollout_times = [seconds / k for seconds in _timed(call_rollout, repeats)]
 
     # --- the engine's compiled call as its driver makes it (with the copy of its outputs) ----------
-    k = default_updates_per_call(config, n, config.n_updates(spec.total_timesteps))
     plans = update_plans(0, k, k, config.n_steps, 0, 0)
     eval_keys = jnp.stack([eval_key(s) for s in specs])
     engine_chunk = compiled("call", program.chunk, runners, members, eval_keys, plans, in_axes=(0, 0, 0, None))
@@ -282,8 +306,8 @@ def main(argv: list[str] | None = None) -> None:
     print(table(results))
     print(
         f"\nceiling = env steps / (update + rollout), each the median of {args.repeats} calls of its own compiled"
-        f" program on {cores} core(s); the engine call is jit(vmap(Program.chunk)) of K updates with its device_get,"
-        " per update."
+        f" program of K updates' worth (a lax.scan), per update, on {cores} core(s); the engine call is"
+        " jit(vmap(Program.chunk)) of K updates with its device_get, per update."
     )
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
