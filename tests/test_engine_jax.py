@@ -192,25 +192,37 @@ def test_distributions_against_sb3(kind) -> None:
     np.testing.assert_allclose(ppo.mode(ours), sb3.mode().numpy(), rtol=1e-6)
 
 
-@pytest.mark.parametrize("schedule", ["constant", "exponential"])
-def test_whole_updates_equal_sb3_train_from_the_same_parameters_and_rollout(schedule) -> None:
-    """PPO.train against ``ppo.make_learn``: the paper's CartPole spec, whose one minibatch is the
-    whole rollout (batch_size 256 = 8 envs x 32 steps), so SB3's shuffle cannot change the loss. SB3
-    collects each rollout; both engines then run a whole update (GAE, 20 epochs, Adam, gradient
+@pytest.mark.parametrize(
+    ("suite_name", "env_id", "schedule", "overrides"),
+    [
+        ("paper", "CartPole-v1", "constant", {}),
+        ("paper", "CartPole-v1", "exponential", {}),
+        # rl-zoo3's tuned Hopper: a Gaussian policy (log_std_init -2), ReLU, PyTorch's default init, an
+        # entropy bonus, VecNormalize of observations and rewards, time-limit cuts bootstrapped; with
+        # the whole rollout as the one minibatch, as above
+        pytest.param("mujoco", "Hopper-v5", "linear", {"batch_size": 512}, marks=pytest.mark.slow),
+    ],
+)
+def test_whole_updates_equal_sb3_train_from_the_same_parameters_and_rollout(
+    suite_name, env_id, schedule, overrides
+) -> None:
+    """PPO.train against ``ppo.make_learn``: specs whose one minibatch is the whole rollout (the
+    paper's CartPole: batch_size 256 = 8 envs x 32 steps), so SB3's shuffle cannot change the loss.
+    SB3 collects each rollout; both engines then run a whole update (GAE, every epoch, Adam, gradient
     clipping, the clip and learning-rate schedules) from the same parameters, and SB3 goes on from
     ours, so each update is compared from one point. Adam's moments are each engine's own."""
-    from clipdecay.engines.jax.adapters import config_from_spec, member_of
+    from clipdecay.engines.jax.adapters import member_of, spaces_config
     from clipdecay.engines.jax.sb3_model import policy_state_dict
     from clipdecay.engines.sb3 import build_model
     from clipdecay.engines.vec_env import make_vec_env
 
-    suite = load_suite("paper")
-    spec = suite.spec("CartPole-v1", schedule, 0, engine="jax")
-    config = config_from_spec(spec, 4, True, 2, (), ())
+    spec = load_suite(suite_name).spec(env_id, schedule, 0, overrides, engine="jax")
+    env = make_vec_env(spec)
+    config = spaces_config(spec, env)
     assert config.batch_size == config.rollout_size, "the test needs one minibatch per epoch"
     member = member_of(spec)
     learner = ppo.init_learner(config, jax.random.PRNGKey(0), member.clip_range)
-    model = build_model(spec.model_copy(update={"engine": "sb3"}), make_vec_env(spec))
+    model = build_model(spec.model_copy(update={"engine": "sb3"}), env)
     model.policy.load_state_dict(policy_state_dict(config, jax.device_get(learner.params)))
     total, callback = model._setup_learn(spec.total_timesteps, None, True, "PPO", False)
     callback.on_training_start(locals(), globals())
@@ -223,7 +235,7 @@ def test_whole_updates_equal_sb3_train_from_the_same_parameters_and_rollout(sche
             last_values = model.policy.predict_values(torch.as_tensor(model._last_obs)).numpy().ravel()
         rollout = ppo.Rollout(
             obs=jnp.asarray(buffer.observations),
-            actions=jnp.asarray(buffer.actions[..., 0], jnp.int32),
+            actions=jnp.asarray(buffer.actions[..., 0], jnp.int32) if config.discrete else jnp.asarray(buffer.actions),
             rewards=jnp.asarray(buffer.rewards),
             episode_starts=jnp.asarray(buffer.episode_starts),
             values=jnp.asarray(buffer.values),
