@@ -38,11 +38,11 @@ from clipdecay.analysis.metrics import METRIC_NAMES, METRICS, metrics_table
 from clipdecay.analysis.stats import (
     AGGREGATE_COLUMNS,
     AGGREGATE_REPS,
+    BASELINE,
     BOOTSTRAP_REPS,
     BOUND_COLUMNS,
     CONFIDENCE,
     DEFAULT_SEED,
-    BASELINE,
     PERCENTILE_COLUMNS,
     VERSUS_BASELINE_COLUMNS,
     aggregate_estimates,
@@ -531,13 +531,29 @@ def _aggregate_table(analysis: GroupAnalysis) -> pd.DataFrame:
     return frame[["metric", "statistic", "schedule", "estimate", "interval", "n_runs_per_task", "tasks"]]
 
 
+def _difference_text(difference: float, low: float, high: float) -> str:
+    return f"{difference:+.1f} " + ("(no interval)" if pd.isna(low) else f"[{low:+.1f}, {high:+.1f}]")
+
+
+def _tasks_as_columns(frame: pd.DataFrame, rows: list[str]) -> pd.DataFrame:
+    """``frame``'s ``cell`` per ``rows`` (ending in reading, schedule) x task: readings in METRICS'
+    order, schedules in the paper's, tasks as columns in the paper's."""
+    wide = frame.pivot_table(index=rows, columns="env_id", values="cell", aggfunc="first")
+    rank = {m.name: i for i, m in enumerate(METRICS)}
+    schedules = {name: i for i, name in enumerate(schedule_order(frame["schedule"].unique()))}
+    wide = wide.reset_index().sort_values(
+        rows,
+        key=lambda c: c.map(rank) if c.name == "reading" else (c.map(schedules) if c.name == "schedule" else c),
+    )
+    return wide[[*rows, *task_order(frame["env_id"].unique())]].fillna("")
+
+
 def _versus_baseline_table(versus: pd.DataFrame) -> pd.DataFrame:
     """Rows reading x schedule, columns tasks; each cell the difference and P(> constant), marked."""
     frame = versus.copy()
     marks = {"better": " ▲", "worse": " ▼"}
     frame["cell"] = [
-        f"{d:+.1f} "
-        + ("(no interval)" if pd.isna(lo) else f"[{lo:+.1f}, {hi:+.1f}]")
+        _difference_text(d, lo, hi)
         + f"{marks.get(verdict, '')} · P {p:.2f}"
         + ("" if pd.isna(plo) else f" [{plo:.2f}, {phi:.2f}]")
         for d, lo, hi, verdict, p, plo, phi in zip(
@@ -551,24 +567,15 @@ def _versus_baseline_table(versus: pd.DataFrame) -> pd.DataFrame:
             strict=True,
         )
     ]
-    wide = frame.pivot_table(index=["metric", "schedule"], columns="env_id", values="cell", aggfunc="first")
-    rank = {m.name: i for i, m in enumerate(METRICS)}
-    schedules = {name: i for i, name in enumerate(schedule_order(frame["schedule"].unique()))}
-    wide = wide.reset_index().sort_values(
-        ["metric", "schedule"], key=lambda c: c.map(rank) if c.name == "metric" else c.map(schedules)
-    )
-    wide = wide.rename(columns={"metric": "reading"})
-    return wide[["reading", "schedule", *task_order(frame["env_id"].unique())]].fillna("")
+    frame["reading"] = frame["metric"]
+    return _tasks_as_columns(frame, ["reading", "schedule"])
 
 
 def _difference_table(differences: pd.DataFrame) -> pd.DataFrame:
     """Rows comparison x reading x schedule, columns tasks; ``*`` marks an interval excluding 0."""
     frame = differences.copy()
     frame["cell"] = [
-        f"{d:+.1f} "
-        + ("(no interval)" if pd.isna(lo) else f"[{lo:+.1f}, {hi:+.1f}]")
-        + f" n={n}/{m}"
-        + ("*" if flag else "")
+        _difference_text(d, lo, hi) + f" n={n}/{m}" + ("*" if flag else "")
         for d, lo, hi, n, m, flag in zip(
             frame["difference"],
             frame["ci_low"],
@@ -581,16 +588,7 @@ def _difference_table(differences: pd.DataFrame) -> pd.DataFrame:
     ]
     frame["comparison"] = frame["group"] + " − " + frame["reference"]
     frame["reading"] = frame["metric"]
-    wide = frame.pivot_table(
-        index=["comparison", "reading", "schedule"], columns="env_id", values="cell", aggfunc="first"
-    )
-    rank = {m.name: i for i, m in enumerate(METRICS)}
-    schedules = {name: i for i, name in enumerate(schedule_order(frame["schedule"].unique()))}
-    wide = wide.reset_index().sort_values(
-        ["comparison", "reading", "schedule"],
-        key=lambda c: c.map(rank) if c.name == "reading" else (c.map(schedules) if c.name == "schedule" else c),
-    )
-    return wide[["comparison", "reading", "schedule", *task_order(frame["env_id"].unique())]].fillna("")
+    return _tasks_as_columns(frame, ["comparison", "reading", "schedule"])
 
 
 DIFFERENCE_NOTE = (
