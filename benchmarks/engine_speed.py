@@ -21,6 +21,8 @@ JAX reports of its tracing, lowering and XLA compilation (``jax.monitoring`` eve
 ``/jax/core/compile/*``), reported beside it; every ratio is against the sb3 run of the same task. Each
 measurement runs alone in a fresh process (``spawn``: no compile cache carries over; ``--cores`` pins it
 to that many cores, default all: sb3 uses one torch thread, XLA as many threads as it is given).
+Imports are outside every clock, as they are for the peers: before it, each process also builds one
+throwaway torch optimizer, whose first construction imports ``torch._dynamo`` (``prepare_process``).
 
 For a host-stepped task (HopperBulletEnv-v0) the parts of one rollout (n_envs x n_steps = 8192 steps)
 are also measured alone: (a) the physics: the same vector env stack (``clipdecay.engines.vec_env.make_vec_env``)
@@ -72,10 +74,20 @@ POLICY_REPEATS = 100  # timed calls of the policy step after the compiling one (
 COMPILE_EVENTS = ("/jax/core/compile/",)
 
 
-def pin_cores(cores: int | None) -> None:
-    """Runs first in every measurement process: keep it on the first ``cores`` cores (None: all)."""
+def prepare_process(cores: int | None) -> None:
+    """Runs first in every measurement process, before its clock: keep it on the first ``cores`` cores
+    (None: all), and pay the process's one-time torch import that a run would otherwise pay inside it.
+
+    The first ``torch.optim`` optimizer of a process imports ``torch._dynamo`` (about 1 s here, 1.7 s
+    under cProfile). Both engines build one: sb3 to train, jax to save ``model.zip`` as an SB3 model
+    (``save_compiled_policy``). Like the imports of sbx and rejax, which their timings leave out, it is
+    a cost of the process, not of the run: a grid's worker pays it once for all its runs.
+    """
     if cores is not None:
         os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[:cores]))
+    import torch
+
+    torch.optim.Adam([torch.zeros(1, requires_grad=True)])
 
 
 def time_sb3(spec: RunSpec) -> dict[str, float]:
@@ -196,7 +208,7 @@ def measure(cores: int | None, function: Any, *args: Any) -> dict[str, Any]:
     """``function(*args)`` alone in a fresh spawned process pinned to ``cores`` cores."""
     context = multiprocessing.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(
-        1, mp_context=context, initializer=pin_cores, initargs=(cores,)
+        1, mp_context=context, initializer=prepare_process, initargs=(cores,)
     ) as pool:
         return pool.submit(function, *args).result()
 
@@ -343,7 +355,8 @@ def main() -> None:
     cores = "all cores" if args.cores is None else f"{args.cores} core(s)"
     markdown += (
         f"\n\nsteps/s = env steps / (wall - compile); compile = JAX's tracing, lowering and XLA compilation "
-        f"seconds in the call; each measurement alone in a fresh process on {cores}.\n"
+        f"seconds in the call; each measurement alone in a fresh process on {cores}, its imports "
+        f"(torch's first optimizer included) before its clock.\n"
     )
     print("\n" + markdown)
     args.out.parent.mkdir(parents=True, exist_ok=True)
