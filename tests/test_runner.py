@@ -2,6 +2,7 @@
 
 import contextlib
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -67,6 +68,24 @@ def test_a_rerun_skips_done_runs_and_touches_nothing(local_grid) -> None:
     summary = runner.run_grid(specs, out, quiet=True)
     assert summary.exit_code == 0 and not summary.done and len(summary.skipped) == len(specs)
     assert {spec.run_dir(out): file_bytes(spec.run_dir(out)) for spec in specs} == before
+
+
+@pytest.mark.slow
+def test_a_run_finished_by_another_process_after_the_plan_is_left_as_it_is(local_grid, tmp_path, capsys) -> None:
+    """Two grids on one directory: the second planned a run that the first finishes before the second
+    gets to it. Its files must survive, not be trained over (this lost a finished run once)."""
+    specs, reference, _ = local_grid
+    late = specs[-1]  # one job per sb3 spec; with 1 worker the last starts last
+
+    def finish_it_elsewhere(jobs) -> None:
+        assert late.run_dir(tmp_path) in [d for job in jobs for d in job.run_dirs]  # it was planned
+        shutil.copytree(late.run_dir(reference), late.run_dir(tmp_path))
+
+    summary = runner.run_grid(specs, tmp_path, workers=1, on_start=finish_it_elsewhere)
+    assert summary.exit_code == 0 and summary.skipped == [late.run_dir(tmp_path)]
+    assert sorted(summary.done) == sorted(spec.run_dir(tmp_path) for spec in specs[:-1])
+    assert file_bytes(late.run_dir(tmp_path)) == file_bytes(late.run_dir(reference))
+    assert "done since the plan" in capsys.readouterr().out
 
 
 def test_grid_runs_match_single_train_runs(local_grid, tmp_path) -> None:

@@ -318,6 +318,18 @@ class GridProgress:
         self.running(0)
         self._show_counts()
 
+    def found_done(self, spec: RunSpec, run_dir: Path, summary: GridSummary) -> None:
+        """Count a planned run that was found done when its job was about to start."""
+        summary.skipped.append(run_dir)
+        self.runs_finished += 1
+        self._finished_steps += spec.total_timesteps
+        self._bar.write(
+            f"[{self.runs_finished}/{self.runs_total}] skipped {spec.env_id} {spec.schedule} seed {spec.seed}: "
+            "done since the plan (another process on this directory), left as it is"
+        )
+        self.running(0)
+        self._show_counts()
+
     def _show_counts(self) -> None:
         self._bar.set_postfix_str(f"runs {self.runs_finished}/{self.runs_total}, failed {self.failures}")
 
@@ -453,9 +465,9 @@ def _run_local(
         with _sigterm_as_interrupt():
             while waiting or running:
                 while waiting and len(running) < workers:
-                    job = waiting.pop(0)
-                    for spec, run_dir in zip(job.specs, job.run_dirs, strict=True):
-                        rundir.prepare(run_dir, spec.to_json())
+                    job = _prepare_job(waiting.pop(0), progress, summary)
+                    if job is None:
+                        continue
                     process = context.Process(target=_local_worker, args=(job, gym_packages), name=job.label)
                     process.start()
                     running[process.sentinel] = (process, job)
@@ -471,6 +483,24 @@ def _run_local(
             for run_dir in job.run_dirs:
                 (summary.done if rundir.is_done(run_dir) else summary.interrupted).append(run_dir)
         summary.interrupted.extend(run_dir for job in waiting for run_dir in job.run_dirs)
+
+
+def _prepare_job(job: Job, progress: GridProgress, summary: GridSummary) -> Job | None:
+    """``job`` as it can start now: each run directory prepared (emptied) for its spec, except the runs
+    found done, which another process on the same ``--out`` finished since the plan was made. Those
+    are left untouched, counted as skipped and dropped from the job; None when no run is left.
+
+    A job can wait long after the plan (a local grid starts each job when a worker is free), and
+    training into a done run's directory would overwrite it.
+    """
+    specs, run_dirs = [], []
+    for spec, run_dir in zip(job.specs, job.run_dirs, strict=True):
+        if rundir.prepare(run_dir, spec.to_json()):
+            progress.found_done(spec, run_dir, summary)
+        else:
+            specs.append(spec)
+            run_dirs.append(run_dir)
+    return Job(tuple(specs), tuple(run_dirs)) if specs else None
 
 
 def _record_dead_worker(job: Job, exitcode: int | None) -> None:
@@ -581,9 +611,10 @@ def _run_ray(jobs: Sequence[Job], gym_packages: list[str], progress: GridProgres
     board = ray.remote(StepBoard).options(num_cpus=0, scheduling_strategy=here).remote()
     pending: dict[Any, tuple[int, Job]] = {}
     try:
-        for index, job in enumerate(jobs):
-            for spec, run_dir in zip(job.specs, job.run_dirs, strict=True):
-                rundir.prepare(run_dir, spec.to_json())
+        for index, planned in enumerate(jobs):
+            job = _prepare_job(planned, progress, summary)
+            if job is None:
+                continue
             cpus = max(spec.torch_threads for spec in job.specs)
             ref = task.options(num_cpus=cpus, max_retries=RAY_MAX_RETRIES, retry_exceptions=False).remote(
                 job, gym_packages, StepReporter(board, index)
