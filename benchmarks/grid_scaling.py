@@ -2,9 +2,15 @@
 
 The same grid (by default the quick suite's CartPole, the paper's settings, 2 schedules x ``--seeds``
 seeds, sb3 engine) is run into fresh directories once per ``--configs`` entry: local executor with 1
-worker, local with 2, Ray (a local instance started by the runner) with 2 CPUs. Printed: wall
-seconds, aggregate env steps/s, the speed-up of 2 workers over 1 (goal on 2 cores: >= 1.8x) and Ray's
-wall time over local's at the same parallelism, with and without Ray's start-up. Every run of the
+worker kept on one core (``local-1-core``), local with 1 worker and every core, local with 2, Ray (a
+local instance started by the runner) with 2 CPUs. Printed: wall seconds, aggregate env steps/s, the
+speed-up of 2 workers over 1 (goal on 2 cores: >= 1.8x over one core) and Ray's wall time over
+local's at the same parallelism, with and without Ray's start-up.
+
+One worker is not one core: XLA's CPU thread pool is as large as the cores the process may use, so a
+jax worker alone computes on both cores of this machine. ``local-1-core`` runs its grid in a fresh
+process pinned to the first core (``os.sched_setaffinity``; the runner's workers inherit the mask),
+which is the one-core baseline of the issue's goal. Every run of the
 grids must give the same returns (same specs, same seeds), which is checked, so the timings are of
 the same work. Wall time includes each worker's start-up and, on the jax engine, its compile.
 
@@ -16,7 +22,7 @@ the same grid.
     .venv/bin/python benchmarks/grid_scaling.py               # 8 runs of 50k steps, ~3 min
     .venv/bin/python benchmarks/grid_scaling.py --seeds 2 --timesteps 8192   # a quick look
     .venv/bin/python benchmarks/grid_scaling.py --engine jax --schedules constant linear exponential \
-        --seeds 10 --timesteps 100000 --configs local-1 local-2        # a one-task group of 30 split on 2 cores
+        --seeds 10 --timesteps 100000 --configs local-1-core local-1 local-2  # a one-task group of 30 split on 2 cores
     .venv/bin/python benchmarks/grid_scaling.py --suite paper --env HopperBulletEnv-v0 --seeds 3 \
         --timesteps 16384 --engine jax --configs local-2               # 6 Hopper runs on 2 cores
 """
@@ -24,8 +30,11 @@ the same grid.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import os
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from clipdecay import rundir, runner
@@ -33,18 +42,27 @@ from clipdecay.spec import load_suite
 
 
 CONFIGS = {
+    "local-1-core": {"workers": 1, "cores": 1},
     "local-1": {"workers": 1},
     "local-2": {"workers": 2},
     "ray-2": {"executor": "ray", "workers": 2},
 }
 
 
-def timed_grid(specs, out: Path, **options) -> float:
+def timed_grid(specs, out: Path, cores: int | None = None, **options) -> float:
+    if cores is not None:  # a fresh process on the first ``cores`` cores, whose workers inherit the mask
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(1, mp_context=context, initializer=keep_to_cores, initargs=(cores,)) as pool:
+            return pool.submit(timed_grid, specs, out, **options).result()
     started = time.perf_counter()
     summary = runner.run_grid(specs, out, quiet=True, **options)
     wall = time.perf_counter() - started
     assert summary.exit_code == 0 and len(summary.done) == len(specs), summary.describe()
     return wall
+
+
+def keep_to_cores(cores: int) -> None:
+    os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[:cores]))
 
 
 def ray_start_seconds(cpus: int) -> float:
@@ -87,14 +105,18 @@ def main() -> None:
                 assert rundir.read_monitor(spec.run_dir(outs[name]))["r"].tolist() == reference, (name, spec)
 
     print(f"grid: {len(specs)} runs of {args.env} ({specs[0].engine} engine) x {args.timesteps} env steps ({steps} in all)\n")
-    print("| executor | workers | wall s | env steps/s |")
-    print("|---|---|---|---|")
+    print("| executor | workers | cores | wall s | env steps/s |")
+    print("|---|---|---|---|---|")
     for name, wall in walls.items():
-        executor, workers = name.split("-")
-        print(f"| {executor} | {workers} | {wall:.1f} | {steps / wall:,.0f} |")
+        executor, workers = name.split("-")[:2]
+        cores = CONFIGS[name].get("cores", len(os.sched_getaffinity(0)))
+        print(f"| {executor} | {workers} | {cores} | {wall:.1f} | {steps / wall:,.0f} |")
     print()
+    if "local-1-core" in walls and "local-2" in walls:
+        speed_up = walls["local-1-core"] / walls["local-2"]
+        print(f"speed-up, 2 workers over 1 worker on one core (local): {speed_up:.2f}x (goal >= 1.8x)")
     if "local-1" in walls and "local-2" in walls:
-        print(f"speed-up, 2 workers over 1 (local): {walls['local-1'] / walls['local-2']:.2f}x (goal >= 1.8x)")
+        print(f"speed-up, 2 workers over 1 worker on every core (local): {walls['local-1'] / walls['local-2']:.2f}x")
     if "ray-2" in walls and "local-2" in walls:
         ray_start = ray_start_seconds(2)
         print(f"Ray over local at 2 workers, wall time: {walls['ray-2'] / walls['local-2']:.3f}x")
