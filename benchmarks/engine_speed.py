@@ -356,7 +356,7 @@ def main() -> None:
     markdown += (
         f"\n\nsteps/s = env steps / (wall - compile); compile = JAX's tracing, lowering and XLA compilation "
         f"seconds in the call; each measurement alone in a fresh process on {cores}, its imports "
-        f"(torch's first optimizer included) before its clock.\n"
+        f"(torch's first optimizer included) before its clock. Machine: {roofline.describe_machine()}.\n"
     )
     print("\n" + markdown)
     args.out.parent.mkdir(parents=True, exist_ok=True)

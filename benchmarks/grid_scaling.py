@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import multiprocessing
 import os
+import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -39,6 +40,9 @@ from pathlib import Path
 
 from clipdecay import rundir, runner
 from clipdecay.spec import load_suite
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import roofline  # noqa: E402  (benchmarks/roofline.py: pin_cores, describe_machine)
 
 
 CONFIGS = {
@@ -52,17 +56,13 @@ CONFIGS = {
 def timed_grid(specs, out: Path, cores: int | None = None, **options) -> float:
     if cores is not None:  # a fresh process on the first ``cores`` cores, whose workers inherit the mask
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(1, mp_context=context, initializer=keep_to_cores, initargs=(cores,)) as pool:
+        with ProcessPoolExecutor(1, mp_context=context, initializer=roofline.pin_cores, initargs=(cores,)) as pool:
             return pool.submit(timed_grid, specs, out, **options).result()
     started = time.perf_counter()
     summary = runner.run_grid(specs, out, quiet=True, **options)
     wall = time.perf_counter() - started
     assert summary.exit_code == 0 and len(summary.done) == len(specs), summary.describe()
     return wall
-
-
-def keep_to_cores(cores: int) -> None:
-    os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[:cores]))
 
 
 def ray_start_seconds(cpus: int) -> float:
@@ -104,7 +104,8 @@ def main() -> None:
             for name in args.configs[1:]:
                 assert rundir.read_monitor(spec.run_dir(outs[name]))["r"].tolist() == reference, (name, spec)
 
-    print(f"grid: {len(specs)} runs of {args.env} ({specs[0].engine} engine) x {args.timesteps} env steps ({steps} in all)\n")
+    print(f"grid: {len(specs)} runs of {args.env} ({specs[0].engine} engine) x {args.timesteps} env steps ({steps} in all)")
+    print(f"machine: {roofline.describe_machine()}\n")
     print("| executor | workers | cores | wall s | env steps/s |")
     print("|---|---|---|---|---|")
     for name, wall in walls.items():

@@ -62,6 +62,18 @@ DEFAULT_MEMBERS = (1, 30)
 DEFAULT_REPEATS = 5
 
 
+def describe_machine() -> str:
+    """The CPU the figures were measured on: its model, the cores this process may use, and its widest
+    vector instructions: figures from different machines are not comparable (README, "The jax engine:
+    speed", has the same benchmark on two of them)."""
+    cpuinfo = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else ""
+    fields = dict(line.split(":", 1) for line in cpuinfo.splitlines() if ":" in line)
+    model = " ".join(fields.get("model name\t", "unknown CPU").split())
+    flags = fields.get("flags\t\t", "").split()
+    vector = next((name for name in ("avx512f", "avx2", "avx") if name in flags), "no AVX")
+    return f"{model}, {len(os.sched_getaffinity(0))} cores usable, {vector.upper()}"
+
+
 def pin_cores(cores: int | None) -> None:
     """Keep this process on its first ``cores`` cores (None: leave it as it is)."""
     if cores is not None:
