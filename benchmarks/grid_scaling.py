@@ -109,9 +109,9 @@ def main() -> None:
     print("| executor | workers | cores | wall s | env steps/s |")
     print("|---|---|---|---|---|")
     for name, wall in walls.items():
-        executor, workers = name.split("-")[:2]
-        cores = CONFIGS[name].get("cores", len(os.sched_getaffinity(0)))
-        print(f"| {executor} | {workers} | {cores} | {wall:.1f} | {steps / wall:,.0f} |")
+        config = CONFIGS[name]
+        cores = config.get("cores", len(os.sched_getaffinity(0)))
+        print(f"| {config.get('executor', 'local')} | {config['workers']} | {cores} | {wall:.1f} | {steps / wall:,.0f} |")
     print()
     if "local-1-core" in walls and "local-2" in walls:
         speed_up = walls["local-1-core"] / walls["local-2"]

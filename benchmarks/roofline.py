@@ -67,9 +67,9 @@ def describe_machine() -> str:
     vector instructions: figures from different machines are not comparable (README, "The jax engine:
     speed", has the same benchmark on two of them)."""
     cpuinfo = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else ""
-    fields = dict(line.split(":", 1) for line in cpuinfo.splitlines() if ":" in line)
-    model = " ".join(fields.get("model name\t", "unknown CPU").split())
-    flags = fields.get("flags\t\t", "").split()
+    fields = {key.strip(): value.strip() for key, _, value in (line.partition(":") for line in cpuinfo.splitlines())}
+    model = fields.get("model name", "unknown CPU")
+    flags = fields.get("flags", "").split()
     vector = next((name for name in ("avx512f", "avx2", "avx") if name in flags), "no AVX")
     return f"{model}, {len(os.sched_getaffinity(0))} cores usable, {vector.upper()}"
 
