@@ -87,6 +87,23 @@ def test_roofline_refuses_a_host_stepped_task() -> None:
     assert "HopperBulletEnv-v0" in done.stderr
 
 
+def test_bullet_speed_smoke() -> None:
+    """bullet_speed.py on a few hundred Hopper steps: one row, with positive times and a ratio."""
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "bullet_speed.py"), "--envs", "HopperBulletEnv-v0", "--steps", "300"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=_env(),
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    (row,) = [line for line in done.stdout.splitlines() if line.startswith("| HopperBulletEnv-v0 ")]
+    library, ours, ratio, physics, share = (cell.strip() for cell in row.strip("|").split("|")[1:])
+    assert float(library) > 0 and float(ours) > 0 and float(physics) > 0
+    assert float(ratio) == pytest.approx(float(library) / float(ours), abs=0.02)
+    assert float(share.rstrip("%")) == pytest.approx(100 * float(physics) / float(ours), abs=1)
+
+
 def _peers_module():
     sys.path.insert(0, str(BENCHMARKS))
     try:

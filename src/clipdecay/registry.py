@@ -19,6 +19,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.envs.classic_control.pendulum import PendulumEnv, angle_normalize
 
+from clipdecay import bullet
+
 PENDULUM_V0 = "Pendulum-v0"
 
 
@@ -70,12 +72,17 @@ def check_env_id(env_id: str) -> None:
 
 
 def make_env(env_id: str) -> gym.Env:
-    """``gymnasium.make(env_id)`` of a checked id (``check_env_id``), its TimeLimit included."""
+    """``gymnasium.make(env_id)`` of a checked id (``check_env_id``), its TimeLimit included. A
+    PyBullet walker (Hopper, Walker2D, HalfCheetah) gets ``clipdecay.bullet``'s batched robot
+    methods: the same observations and rewards, bit for bit, in less time (README, "Measured")."""
     check_env_id(env_id)
     with warnings.catch_warnings():
         # gymnasium calls Pendulum-v0 "out of date" because v1 exists; here v0 is the point
         warnings.filterwarnings("ignore", message=".*Pendulum-v0 is out of date", category=DeprecationWarning)
-        return gym.make(env_id)
+        env = gym.make(env_id)
+    if "Bullet" in env_id:
+        bullet.speed_up(env)
+    return env
 
 
 @functools.cache
