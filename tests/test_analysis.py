@@ -790,3 +790,22 @@ def test_zoo_folders_with_broken_files_are_unreadable(tmp_path: Path) -> None:
         "Acrobot-v1_3": "unreadable",
     }
     assert "monitor header" in next(item.reason for item in loaded.excluded if item.path == no_header)
+
+
+def test_two_seeds_against_two_give_a_point_interval_and_no_verdict() -> None:
+    """2 runs against 2, completely separated (1 of the 6 orders when nothing differs): every bootstrap
+    resample agrees, so P(linear > constant) is [1, 1] and the difference lies above 0; with fewer than
+    MIN_SEEDS_FOR_VERDICT seeds that is "not testable", and a third seed on each side makes it a test."""
+    two = [("T", "constant", 0, 1.0), ("T", "constant", 1, 2.0), ("T", "linear", 0, 3.0), ("T", "linear", 1, 4.0)]
+    table = _table(two).assign(group="g")
+    (estimate,) = claims.improvement_estimates(
+        table, [claims.Claim("c", "s", "q", "improves", ("last_100_episodes",), ("T",), ("linear",))], aggregate_reps=200
+    ).values()
+    assert (estimate["estimate"], estimate["ci_low"], estimate["ci_high"]) == (1.0, 1.0, 1.0)
+    assert claims.judge_improvement(estimate).verdict == claims.NOT_TESTABLE
+    versus = stats.versus_baseline(table, metrics=["last100"], reps=1_000, aggregate_reps=200)
+    assert versus["ci_low"].iloc[0] > 0 and versus["verdict"].tolist() == ["not testable"]
+
+    three = _table([*two, ("T", "constant", 2, 1.5), ("T", "linear", 2, 3.5)]).assign(group="g")
+    versus = stats.versus_baseline(three, metrics=["last100"], reps=1_000, aggregate_reps=200)
+    assert versus["verdict"].tolist() == ["better"]

@@ -23,6 +23,7 @@ from clipdecay.analysis.stats import (
     BASELINE,
     BOOTSTRAP_REPS,
     DEFAULT_SEED,
+    MIN_SEEDS_FOR_VERDICT,
     aggregate_estimates,
     compare_schedules,
     intervals_overlap,
@@ -225,8 +226,8 @@ def judge_best(cells: pd.DataFrame, comparisons: pd.DataFrame, schedule: str) ->
     described = [describe_comparison(row) for _, row in comparisons.iterrows()]
     differences, improvement = "; ".join(d for d, _ in described), "; ".join(p for _, p in described)
     leader = cells.loc[cells["mean"].idxmax(), "schedule"]
-    if (cells["n"] < 2).any():
-        evidence = f"fewer than 2 seeds, no interval (highest mean: {leader}): {evidence}"
+    if (cells["n"] < MIN_SEEDS_FOR_VERDICT).any():
+        evidence = f"fewer than {MIN_SEEDS_FOR_VERDICT} seeds (highest mean: {leader}): {evidence}"
         return Verdict(NOT_TESTABLE, evidence, differences, improvement)
     better = comparisons[comparisons["ci_high"] < 0]["versus"].tolist()
     if better:
@@ -254,8 +255,8 @@ def judge_equal(cells: pd.DataFrame, target: float | None) -> Verdict:
     if len(cells) < 2:
         return Verdict(NO_DATA, "needs at least two schedules: " + _present(cells))
     evidence = "; ".join(describe_cell(row) for _, row in cells.iterrows())
-    if (cells["n"] < 2).any():
-        return Verdict(NOT_TESTABLE, f"fewer than 2 seeds, no interval: {evidence}")
+    if (cells["n"] < MIN_SEEDS_FOR_VERDICT).any():
+        return Verdict(NOT_TESTABLE, f"fewer than {MIN_SEEDS_FOR_VERDICT} seeds: {evidence}")
     intervals = [(row["ci_low"], row["ci_high"]) for _, row in cells.iterrows()]
     overlapping = all(intervals_overlap(a, b) for a in intervals for b in intervals)
     on_target = target is None or all(low <= target <= high for low, high in intervals)
@@ -274,8 +275,10 @@ def judge_improvement(row: pd.Series | None) -> Verdict:
         f"P({row['schedule']} > {row['versus']}) {row['estimate']:.2f} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]"
     )
     evidence = f"{row['n_runs_per_task']} runs per task; tasks: {row['tasks']}"
-    if row["n_runs_per_task"] < 2:
-        return Verdict(NOT_TESTABLE, f"fewer than 2 seeds per task: {evidence}", improvement=improvement)
+    if row["n_runs_per_task"] < MIN_SEEDS_FOR_VERDICT:
+        return Verdict(
+            NOT_TESTABLE, f"fewer than {MIN_SEEDS_FOR_VERDICT} seeds per task: {evidence}", improvement=improvement
+        )
     if row["ci_low"] > 0.5:
         return Verdict(SUPPORTED, evidence, improvement=improvement)
     if row["ci_high"] < 0.5:

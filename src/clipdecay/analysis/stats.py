@@ -35,6 +35,14 @@ TIED_TASK_SCORE = 0.5  # the normalized score of every run of a task where all r
 SUMMARY_COLUMNS: tuple[str, ...] = ("group", "metric", "env_id", "schedule", "mean", "std", "ci_low", "ci_high", "n")
 
 
+# The fewest seeds per schedule (per task, for probabilities of improvement across tasks) that any
+# verdict here or in ``claims`` is judged on; fewer is "not testable". Two give an interval but not
+# a test: with 2 runs against 2 and no difference at all, one pair lies above the other in 1 of the
+# 6 equally likely orders, and then every bootstrap resample agrees, so the interval is one point
+# (P(X > Y) [1, 1], a difference above 0). Three against three leave that to 1 order in 20.
+MIN_SEEDS_FOR_VERDICT = 3
+
+
 def bootstrap_mean_ci(
     values: Sequence[float],
     confidence: float = CONFIDENCE,
@@ -493,8 +501,8 @@ def versus_baseline(
     interval). The schedules are the runs' own, whatever they are named.
 
     ``verdict``: ``better`` when the difference's interval lies above 0, ``worse`` when below,
-    ``not distinguishable`` when it contains 0, ``not testable`` without an interval (fewer than 2
-    seeds on a side).
+    ``not distinguishable`` when it contains 0, ``not testable`` with fewer than
+    ``MIN_SEEDS_FOR_VERDICT`` seeds on a side.
 
     :param runs_table: one group's runs (``metrics.metrics_table`` rows).
     :param baseline: the schedule every other is compared with.
@@ -528,7 +536,7 @@ def versus_baseline(
 
 def _verdict(comparison: Mapping[str, float]) -> str:
     low, high = comparison["ci_low"], comparison["ci_high"]
-    if np.isnan(low):
+    if min(comparison["n"], comparison["n_versus"]) < MIN_SEEDS_FOR_VERDICT or np.isnan(low):
         return "not testable"
     return "better" if low > 0 else ("worse" if high < 0 else "not distinguishable")
 
