@@ -9,7 +9,7 @@ import pytest
 from clipdecay import bullet
 from clipdecay.registry import check_env_id, make_env
 
-WALKERS = ["HopperBulletEnv-v0", "Walker2DBulletEnv-v0", "HalfCheetahBulletEnv-v0"]
+WALKERS = ["HopperBulletEnv-v0", "Walker2DBulletEnv-v0", "HalfCheetahBulletEnv-v0", "AntBulletEnv-v0"]
 
 
 def _library_env(env_id: str) -> gym.Env:

@@ -73,7 +73,7 @@ def check_env_id(env_id: str) -> None:
 
 def make_env(env_id: str) -> gym.Env:
     """``gymnasium.make(env_id)`` of a checked id (``check_env_id``), its TimeLimit included. A
-    PyBullet walker (Hopper, Walker2D, HalfCheetah) gets ``clipdecay.bullet``'s batched robot
+    PyBullet walker (Hopper, Walker2D, HalfCheetah, Ant) gets ``clipdecay.bullet``'s batched robot
     methods: the same observations and rewards, bit for bit, in less time (README, "Measured")."""
     check_env_id(env_id)
     with warnings.catch_warnings():
