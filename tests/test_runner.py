@@ -2,6 +2,7 @@
 
 import contextlib
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -368,6 +369,65 @@ def test_groups_are_cut_into_balanced_parts_until_every_worker_has_one(members, 
 def test_the_part_to_cut_is_the_one_with_the_most_env_steps() -> None:
     assert runner.part_sizes([10, 10], 3, steps=[100_000, 1_000_000]) == [[10], [5, 5]]
     assert runner.part_sizes([10, 4], 3, steps=[100_000, 1_000_000]) == [[10], [2, 2]]
+
+
+@pytest.mark.parametrize(
+    "workers, cores, pinned",
+    [
+        (2, [0, 1], [{0}, {1}]),
+        (1, [0, 1], [{0, 1}]),
+        (2, [3, 1, 2, 0], [{0, 1}, {2, 3}]),  # sorted, then dealt out in contiguous blocks
+        (2, [0, 1, 2, 3, 4], [{0, 1}, {2, 3}]),  # the fifth core is left unused
+        (3, [0, 1], None),  # fewer cores than workers: no pinning
+    ],
+)
+def test_worker_cores_deals_the_cores_out_in_equal_disjoint_sets(workers, cores, pinned) -> None:
+    assert runner.worker_cores(workers, cores) == pinned
+
+
+@pytest.mark.parametrize(
+    "job_timesteps, workers, outlasts",
+    [
+        ([15, 15], 2, False),  # a group cut in two: both workers busy to the end
+        ([1, 1, 1], 2, False),  # 3 equal runs: the last one runs alone for a third of the time
+        ([3, 30, 60], 2, True),  # the classic grid's shape: the longest job is 65% of it
+        ([10], 2, True),  # one job, two workers
+        ([10], 1, False),
+    ],
+)
+def test_workers_are_pinned_only_when_no_job_outlasts_its_share(job_timesteps, workers, outlasts) -> None:
+    assert runner.no_job_outlasts_its_share(job_timesteps, workers) is not outlasts
+
+
+def watch_worker_affinities(stop: threading.Event, seen: dict[int, frozenset[int]]) -> None:
+    """Every 20 ms, the cores each worker (a child of the fork server) may run on, by pid. The last
+    sighting of a pid counts: just after its fork a worker still has the server's cores."""
+    while not stop.is_set():
+        for server in psutil.Process().children():
+            if "forkserver" in " ".join(server.cmdline()):
+                for worker in server.children():
+                    with contextlib.suppress(psutil.Error):
+                        seen[worker.pid] = frozenset(worker.cpu_affinity())
+        time.sleep(0.02)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pin_workers", [True, False])
+def test_each_local_worker_is_kept_on_its_own_cores(tmp_path, pin_workers) -> None:
+    usable = sorted(os.sched_getaffinity(0))
+    pinned = runner.worker_cores(2, usable)
+    expected = {frozenset(cores) for cores in pinned} if pin_workers and pinned else {frozenset(usable)}
+    stop, seen = threading.Event(), {}
+    watcher = threading.Thread(target=watch_worker_affinities, args=(stop, seen))
+    watcher.start()
+    try:
+        summary = runner.run_grid(tiny_grid(), tmp_path, workers=2, quiet=True, pin_workers=pin_workers)
+    finally:
+        stop.set()
+        watcher.join()
+    assert summary.exit_code == 0 and len(summary.done) == 4
+    assert len(seen) >= 2, f"saw {len(seen)} of the grid's 4 worker processes"
+    assert set(seen.values()) == expected
 
 
 def test_a_one_task_jax_grid_is_planned_as_one_contiguous_part_per_worker(tmp_path) -> None:

@@ -33,6 +33,7 @@ from __future__ import annotations
 import importlib
 import multiprocessing
 import multiprocessing.connection
+import os
 import signal
 import tempfile
 import threading
@@ -240,7 +241,30 @@ def import_gym_packages(modules: Sequence[str]) -> None:
         importlib.import_module(module)
 
 
-def _local_worker(job: Job, gym_packages: Sequence[str]) -> None:
+def worker_cores(workers: int, cores: Sequence[int]) -> list[set[int]] | None:
+    """The cores each local worker is kept on: ``cores`` dealt out into ``workers`` disjoint sets of
+    equal size (leftover cores unused), or None (no pinning) when there are fewer cores than workers.
+    ``worker_cores(2, [0, 1]) == [{0}, {1}]``, ``worker_cores(2, [0, 1, 2, 3, 4]) == [{0, 1}, {2, 3}]``."""
+    per_worker = len(cores) // workers
+    if per_worker == 0:
+        return None
+    ordered = sorted(cores)
+    return [set(ordered[i * per_worker : (i + 1) * per_worker]) for i in range(workers)]
+
+
+def no_job_outlasts_its_share(job_timesteps: Sequence[int], workers: int) -> bool:
+    """Whether no job has more env steps than a worker's share of the grid (all of them / ``workers``).
+    Then workers kept on their own cores stay busy until about the end; otherwise the longest job is
+    left alone at the end, and kept on its share of the cores it would leave the others idle.
+    ``no_job_outlasts_its_share([15, 15], 2)`` is True, ``no_job_outlasts_its_share([3, 30, 60], 2)`` False."""
+    return max(job_timesteps, default=0) * workers <= sum(job_timesteps)
+
+
+def _local_worker(job: Job, gym_packages: Sequence[str], cores: set[int] | None) -> None:
+    # Pinned first, before JAX is imported: XLA sizes its CPU thread pool from the cores the process
+    # may use, so a pinned jax worker computes on its own cores only (README, "Running a grid").
+    if cores is not None:
+        os.sched_setaffinity(0, cores)
     # Ctrl-C reaches the whole process group: the engine sees KeyboardInterrupt and leaves its run
     # incomplete. SIGTERM (sent by the driver when it stops) is turned into the same interrupt.
     signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
@@ -365,6 +389,7 @@ def run_grid(
     quiet: bool = False,
     on_start: Callable[[Sequence[Job]], None] | None = None,
     on_progress: Callable[[int], None] | None = None,
+    pin_workers: bool = True,
 ) -> GridSummary:
     """Run every spec not yet done under ``out``; return what happened.
 
@@ -381,6 +406,9 @@ def run_grid(
     :param quiet: no progress bar (the per-run lines are still printed).
     :param on_start: called with the jobs once planning is done (tests use it to watch the grid).
     :param on_progress: called with the grid's env steps so far whenever the progress bar advances.
+    :param pin_workers: local: keep each worker on its own share of the cores (``worker_cores``) when
+        there are at least as many cores as workers and no job outlasts its share of the grid
+        (``no_job_outlasts_its_share``); False lets every worker use every core.
     """
     if executor not in EXECUTORS:
         raise ValueError(f"executor: expected one of {list(EXECUTORS)}, got {executor!r}")
@@ -402,7 +430,7 @@ def run_grid(
             progress.write(describe_plan(jobs, slots))
         try:
             if executor == "local":
-                _run_local(jobs, slots, list(gym_packages), progress, summary)
+                _run_local(jobs, slots, list(gym_packages), progress, summary, pin_workers)
             else:
                 _run_ray(jobs, list(gym_packages), progress, summary)
         finally:
@@ -451,7 +479,12 @@ def _ray_session(workers: int | None, address: str | None) -> Iterator[int]:
 
 
 def _run_local(
-    jobs: Sequence[Job], workers: int, gym_packages: list[str], progress: GridProgress, summary: GridSummary
+    jobs: Sequence[Job],
+    workers: int,
+    gym_packages: list[str],
+    progress: GridProgress,
+    summary: GridSummary,
+    pin_workers: bool,
 ) -> None:
     # Workers come from a fork server that has imported the runner and the torch/SB3 engine once
     # (about 4 s per process otherwise): each job still gets a fresh process, forked from a parent
@@ -460,7 +493,10 @@ def _run_local(
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["clipdecay.runner", "clipdecay.engines.sb3"])
     waiting = list(jobs)
-    running: dict[Any, tuple[Any, Job]] = {}  # process sentinel -> (process, job)
+    running: dict[Any, tuple[Any, Job, set[int] | None]] = {}  # process sentinel -> (process, job, its cores)
+    pin = pin_workers and no_job_outlasts_its_share([job.timesteps for job in jobs], workers)
+    pinned = worker_cores(workers, sorted(os.sched_getaffinity(0))) if pin else None
+    free_cores: list[set[int] | None] = list(pinned) if pinned else [None] * workers  # one entry per slot
     try:
         with _sigterm_as_interrupt():
             while waiting or running:
@@ -468,18 +504,20 @@ def _run_local(
                     job = _prepare_job(waiting.pop(0), progress, summary)
                     if job is None:
                         continue
-                    process = context.Process(target=_local_worker, args=(job, gym_packages), name=job.label)
+                    cores = free_cores.pop(0)
+                    process = context.Process(target=_local_worker, args=(job, gym_packages, cores), name=job.label)
                     process.start()
-                    running[process.sentinel] = (process, job)
+                    running[process.sentinel] = (process, job, cores)
                 for sentinel in multiprocessing.connection.wait(list(running), timeout=1.0):
-                    process, job = running.pop(sentinel)
+                    process, job, cores = running.pop(sentinel)
+                    free_cores.append(cores)
                     process.join()
                     _record_dead_worker(job, process.exitcode)
                     progress.finished(job, summary)
-                progress.running(sum(_logged_steps(job) for _, job in running.values()))
+                progress.running(sum(_logged_steps(job) for _, job, _ in running.values()))
     except KeyboardInterrupt:
-        _stop_workers([process for process, _ in running.values()])
-        for _, job in running.values():
+        _stop_workers([process for process, _, _ in running.values()])
+        for _, job, _ in running.values():
             for run_dir in job.run_dirs:
                 (summary.done if rundir.is_done(run_dir) else summary.interrupted).append(run_dir)
         summary.interrupted.extend(run_dir for job in waiting for run_dir in job.run_dirs)
