@@ -3,8 +3,9 @@
 The same grid (by default the quick suite's CartPole, the paper's settings, 2 schedules x ``--seeds``
 seeds, sb3 engine) is run into fresh directories once per ``--configs`` entry: local executor with 1
 worker kept on one core (``local-1-core``), local with 1 worker and every core, local with 2, Ray (a
-local instance started by the runner) with 2 CPUs. ``local-2`` keeps each worker on its own core, as
-the runner does by default; ``local-2-shared`` lets both use every core (``pin_workers=False``).
+local instance started by the runner) with 2 CPUs. ``local-2`` is the runner's default, which keeps each
+worker on its own core when the jobs are single runs (``runner.pins_workers``: a Hopper grid, not a
+jax group); ``local-2-shared`` lets both use every core (``pin_workers=False``).
 Printed: wall seconds, aggregate env steps/s, the speed-up of 2 workers over 1 (goal on 2 cores:
 >= 1.8x over one core) and Ray's wall time over local's at the same parallelism, with and without
 Ray's start-up.
@@ -50,7 +51,7 @@ import roofline  # noqa: E402  (benchmarks/roofline.py: pin_cores, describe_mach
 CONFIGS = {
     "local-1-core": {"workers": 1, "cores": 1},
     "local-1": {"workers": 1},
-    "local-2": {"workers": 2},  # each worker kept on its own core (the runner's default)
+    "local-2": {"workers": 2},  # the runner's default: single runs each on its own core, groups on every core
     "local-2-shared": {"workers": 2, "pin_workers": False},  # both workers on every core
     "ray-2": {"executor": "ray", "workers": 2},
 }
@@ -122,7 +123,7 @@ def main() -> None:
         print(f"speed-up, 2 workers over 1 worker on one core (local): {speed_up:.2f}x (goal >= 1.8x)")
     if "local-2-shared" in walls and "local-2" in walls:
         pinned_gain = walls["local-2-shared"] / walls["local-2"]
-        print(f"each worker on its own core, over both on every core: {pinned_gain:.2f}x")
+        print(f"the runner's default (single runs pinned), over both workers on every core: {pinned_gain:.2f}x")
     if "local-1" in walls and "local-2" in walls:
         print(f"speed-up, 2 workers over 1 worker on every core (local): {walls['local-1'] / walls['local-2']:.2f}x")
     if "ray-2" in walls and "local-2" in walls:

@@ -386,17 +386,20 @@ def test_worker_cores_deals_the_cores_out_in_equal_disjoint_sets(workers, cores,
 
 
 @pytest.mark.parametrize(
-    "job_timesteps, workers, outlasts",
+    "job_runs, job_timesteps, workers, pinned",
     [
-        ([15, 15], 2, False),  # a group cut in two: both workers busy to the end
-        ([1, 1, 1], 2, False),  # 3 equal runs: the last one runs alone for a third of the time
-        ([3, 30, 60], 2, True),  # the classic grid's shape: the longest job is 65% of it
-        ([10], 2, True),  # one job, two workers
-        ([10], 1, False),
+        ([1, 1], [15, 15], 2, True),  # 2 single runs, both workers busy to the end
+        ([1, 1, 1], [5, 5, 5], 2, True),  # the last one runs alone for a third of the time
+        ([15, 15], [15, 15], 2, False),  # a jax group cut in two: XLA programs take every core
+        ([1, 1, 1], [3, 30, 60], 2, False),  # the longest job is 65% of the grid
+        ([1], [10], 2, False),  # one job, two workers
+        ([1], [10], 1, True),
     ],
 )
-def test_workers_are_pinned_only_when_no_job_outlasts_its_share(job_timesteps, workers, outlasts) -> None:
-    assert runner.no_job_outlasts_its_share(job_timesteps, workers) is not outlasts
+def test_workers_are_pinned_only_for_single_runs_none_longer_than_its_share(
+    job_runs, job_timesteps, workers, pinned
+) -> None:
+    assert runner.pins_workers(job_runs, job_timesteps, workers) is pinned
 
 
 def watch_worker_affinities(stop: threading.Event, seen: dict[int, frozenset[int]]) -> None:

@@ -12,7 +12,8 @@
    own. When there are fewer jobs than workers, groups are cut into contiguous parts so that every
    worker has one (``part_sizes``).
 2. **Execute.** ``local``: one fresh worker process per job (forked from a fork server that has
-   imported torch and SB3, never from a process that trained), at most ``workers`` at a time. A process per job isolates
+   imported torch and SB3, never from a process that trained), at most ``workers`` at a time, each
+   on its own cores when ``pins_workers`` says so. A process per job isolates
    everything: a run that raises writes ``status: failed`` with its traceback; a process that dies
    (segfault, ``kill -9``, out of memory) is recorded as failed by the driver with its exit signal.
    Neither stops the grid. ``ray``: one Ray task per job with a CPU request, trained in a temporary
@@ -252,12 +253,18 @@ def worker_cores(workers: int, cores: Sequence[int]) -> list[set[int]] | None:
     return [set(ordered[i * per_worker : (i + 1) * per_worker]) for i in range(workers)]
 
 
-def no_job_outlasts_its_share(job_timesteps: Sequence[int], workers: int) -> bool:
-    """Whether no job has more env steps than a worker's share of the grid (all of them / ``workers``).
-    Then workers kept on their own cores stay busy until about the end; otherwise the longest job is
-    left alone at the end, and kept on its share of the cores it would leave the others idle.
-    ``no_job_outlasts_its_share([15, 15], 2)`` is True, ``no_job_outlasts_its_share([3, 30, 60], 2)`` False."""
-    return max(job_timesteps, default=0) * workers <= sum(job_timesteps)
+def pins_workers(job_runs: Sequence[int], job_timesteps: Sequence[int], workers: int) -> bool:
+    """Whether local workers are kept on their own cores (``worker_cores``), from each job's runs and
+    env steps: when every job is a single run and none has more env steps than a worker's share of
+    the grid (all of them / ``workers``). Measured on 2 cores (README, "Grids: workers and Ray"):
+    single PyBullet runs, stepped from Python, gain 14-17% pinned, since an unpinned worker's XLA or
+    torch threads only contend with the other worker's env step; a jax group is one XLA program
+    that gains from every core its pool may use, and 2 CartPole groups lose 9% pinned. A job longer
+    than its share would be left alone at the end on its share of the cores.
+    ``pins_workers([1, 1, 1], [5, 5, 5], 2)`` is True; ``pins_workers([15, 15], [15, 15], 2)`` and
+    ``pins_workers([1, 1, 1], [3, 30, 60], 2)`` are False."""
+    single_runs = all(runs == 1 for runs in job_runs)
+    return single_runs and max(job_timesteps, default=0) * workers <= sum(job_timesteps)
 
 
 def _local_worker(job: Job, gym_packages: Sequence[str], cores: set[int] | None) -> None:
@@ -407,8 +414,8 @@ def run_grid(
     :param on_start: called with the jobs once planning is done (tests use it to watch the grid).
     :param on_progress: called with the grid's env steps so far whenever the progress bar advances.
     :param pin_workers: local: keep each worker on its own share of the cores (``worker_cores``) when
-        there are at least as many cores as workers and no job outlasts its share of the grid
-        (``no_job_outlasts_its_share``); False lets every worker use every core.
+        there are at least as many cores as workers and the jobs are single runs of about equal
+        length (``pins_workers``); False lets every worker use every core.
     """
     if executor not in EXECUTORS:
         raise ValueError(f"executor: expected one of {list(EXECUTORS)}, got {executor!r}")
@@ -494,7 +501,7 @@ def _run_local(
     context.set_forkserver_preload(["clipdecay.runner", "clipdecay.engines.sb3"])
     waiting = list(jobs)
     running: dict[Any, tuple[Any, Job, set[int] | None]] = {}  # process sentinel -> (process, job, its cores)
-    pin = pin_workers and no_job_outlasts_its_share([job.timesteps for job in jobs], workers)
+    pin = pin_workers and pins_workers([len(job.specs) for job in jobs], [job.timesteps for job in jobs], workers)
     pinned = worker_cores(workers, sorted(os.sched_getaffinity(0))) if pin else None
     free_cores: list[set[int] | None] = list(pinned) if pinned else [None] * workers  # one entry per slot
     try:
