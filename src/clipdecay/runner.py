@@ -257,7 +257,7 @@ def pins_workers(job_runs: Sequence[int], job_timesteps: Sequence[int], workers:
     """Whether local workers are kept on their own cores (``worker_cores``), from each job's runs and
     env steps: when every job is a single run and none has more env steps than a worker's share of
     the grid (all of them / ``workers``). Measured on 2 cores (README, "Grids: workers and Ray"):
-    single PyBullet runs, stepped from Python, gain 14-17% pinned, since an unpinned worker's XLA or
+    single PyBullet runs, stepped from Python, gain 12-17% pinned, since an unpinned worker's XLA or
     torch threads only contend with the other worker's env step; a jax group is one XLA program
     that gains from every core its pool may use, and 2 CartPole groups lose 9% pinned. A job longer
     than its share would be left alone at the end on its share of the cores.
