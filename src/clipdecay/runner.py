@@ -39,7 +39,7 @@ import signal
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -242,7 +242,7 @@ def import_gym_packages(modules: Sequence[str]) -> None:
         importlib.import_module(module)
 
 
-def worker_cores(workers: int, cores: Sequence[int]) -> list[set[int]] | None:
+def worker_cores(workers: int, cores: Collection[int]) -> list[set[int]] | None:
     """The cores each local worker is kept on: ``cores`` dealt out into ``workers`` disjoint sets of
     equal size (leftover cores unused), or None (no pinning) when there are fewer cores than workers.
     ``worker_cores(2, [0, 1]) == [{0}, {1}]``, ``worker_cores(2, [0, 1, 2, 3, 4]) == [{0, 1}, {2, 3}]``."""
@@ -256,10 +256,10 @@ def worker_cores(workers: int, cores: Sequence[int]) -> list[set[int]] | None:
 def pins_workers(job_runs: Sequence[int], job_timesteps: Sequence[int], workers: int) -> bool:
     """Whether local workers are kept on their own cores (``worker_cores``), from each job's runs and
     env steps: when every job is a single run and none has more env steps than a worker's share of
-    the grid (all of them / ``workers``). Measured on 2 cores (README, "Grids: workers and Ray"):
-    single PyBullet runs, stepped from Python, gain 12-17% pinned, since an unpinned worker's XLA or
-    torch threads only contend with the other worker's env step; a jax group is one XLA program
-    that gains from every core its pool may use, and 2 CartPole groups lose 9% pinned. A job longer
+    the grid (all of them / ``workers``). Measured on 2 cores (README, "Running a grid"): single
+    PyBullet runs, stepped from Python, gain 12-17% pinned, since an unpinned worker's XLA or torch
+    threads only contend with the other worker's env step; a jax group is one XLA program that may
+    use every core its pool sees, and 2 pinned CartPole groups ran at 0.87-1.02x of sharing. A job longer
     than its share would be left alone at the end on its share of the cores.
     ``pins_workers([1, 1, 1], [5, 5, 5], 2)`` is True; ``pins_workers([15, 15], [15, 15], 2)`` and
     ``pins_workers([1, 1, 1], [3, 30, 60], 2)`` are False."""
@@ -502,7 +502,7 @@ def _run_local(
     waiting = list(jobs)
     running: dict[Any, tuple[Any, Job, set[int] | None]] = {}  # process sentinel -> (process, job, its cores)
     pin = pin_workers and pins_workers([len(job.specs) for job in jobs], [job.timesteps for job in jobs], workers)
-    pinned = worker_cores(workers, sorted(os.sched_getaffinity(0))) if pin else None
+    pinned = worker_cores(workers, os.sched_getaffinity(0)) if pin else None
     free_cores: list[set[int] | None] = list(pinned) if pinned else [None] * workers  # one entry per slot
     try:
         with _sigterm_as_interrupt():
