@@ -416,7 +416,7 @@ def watch_worker_affinities(stop: threading.Event, seen: dict[int, frozenset[int
 
 @pytest.mark.slow
 @pytest.mark.parametrize("pin_workers", [True, False])
-def test_each_local_worker_is_kept_on_its_own_cores(tmp_path, pin_workers) -> None:
+def test_each_local_worker_is_kept_on_its_own_cores(tmp_path, pin_workers, capsys) -> None:
     usable = sorted(os.sched_getaffinity(0))
     pinned = runner.worker_cores(2, usable)
     expected = {frozenset(cores) for cores in pinned} if pin_workers and pinned else {frozenset(usable)}
@@ -431,6 +431,9 @@ def test_each_local_worker_is_kept_on_its_own_cores(tmp_path, pin_workers) -> No
     assert summary.exit_code == 0 and len(summary.done) == 4
     assert len(seen) >= 2, f"saw {len(seen)} of the grid's 4 worker processes"
     assert set(seen.values()) == expected
+    # the plan line says so: "...; workers pinned to cores 0 | 1" on 2 cores
+    said = "; workers pinned to cores " + " | ".join(",".join(map(str, sorted(cores))) for cores in pinned or [])
+    assert (said in capsys.readouterr().out) is bool(pin_workers and pinned)
 
 
 def test_a_one_task_jax_grid_is_planned_as_one_contiguous_part_per_worker(tmp_path) -> None:
@@ -455,6 +458,8 @@ def test_host_stepped_jax_specs_are_one_job_each(tmp_path) -> None:
     assert [job.specs for job in jobs] == [(spec,) for spec in host] + [tuple(compiled)]
     line = runner.describe_plan(jobs, 2)
     assert line == "plan: 8 runs to train as 5 jobs, 2 at a time; groups: CartPole-v1 (jax) 4"
+    pinned = runner.describe_plan(jobs, 2, [{0, 1}, {3, 2}])
+    assert pinned == line + "; workers pinned to cores 0,1 | 2,3"
 
 
 def same_run(a: Path, b: Path) -> None:

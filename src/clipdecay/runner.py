@@ -267,6 +267,14 @@ def pins_workers(job_runs: Sequence[int], job_timesteps: Sequence[int], workers:
     return single_runs and max(job_timesteps, default=0) * workers <= sum(job_timesteps)
 
 
+def _local_worker_cores(jobs: Sequence[Job], workers: int) -> list[set[int]] | None:
+    """The cores each local worker is kept on (``worker_cores`` of this process's usable cores), or
+    None when the grid's jobs are not pinned (``pins_workers``)."""
+    if not pins_workers([len(job.specs) for job in jobs], [job.timesteps for job in jobs], workers):
+        return None
+    return worker_cores(workers, os.sched_getaffinity(0))
+
+
 def _local_worker(job: Job, gym_packages: Sequence[str], cores: set[int] | None) -> None:
     # Pinned first, before JAX is imported: XLA sizes its CPU thread pool from the cores the process
     # may use, so a pinned jax worker computes on its own cores only (README, "Running a grid").
@@ -430,14 +438,15 @@ def run_grid(
         threads = max((spec.torch_threads for spec in pending), default=1)
         slots = cpus if executor == "local" else max(cpus // threads, 1)
         jobs = _jobs(pending, out, slots)
+        cores = _local_worker_cores(jobs, slots) if executor == "local" and pin_workers else None
         if on_start is not None:
             on_start(jobs)
         progress = GridProgress(jobs, len(skipped), quiet, on_progress)
         if jobs:
-            progress.write(describe_plan(jobs, slots))
+            progress.write(describe_plan(jobs, slots, cores))
         try:
             if executor == "local":
-                _run_local(jobs, slots, list(gym_packages), progress, summary, pin_workers)
+                _run_local(jobs, slots, list(gym_packages), progress, summary, cores)
             else:
                 _run_ray(jobs, list(gym_packages), progress, summary)
         finally:
@@ -445,8 +454,9 @@ def run_grid(
     return summary
 
 
-def describe_plan(jobs: Sequence[Job], workers: int) -> str:
-    """One line: the runs to train, as how many jobs on how many workers, and how each group was cut."""
+def describe_plan(jobs: Sequence[Job], workers: int, cores: Sequence[set[int]] | None = None) -> str:
+    """One line: the runs to train, as how many jobs on how many workers, how each group was cut, and
+    the cores each worker is kept on when they are pinned (``cores``, one set per worker)."""
     runs = sum(len(job.specs) for job in jobs)
     line = f"plan: {counted(runs, 'run')} to train as {counted(len(jobs), 'job')}, {workers} at a time"
     parts: dict[str, list[str]] = {}
@@ -455,6 +465,8 @@ def describe_plan(jobs: Sequence[Job], workers: int) -> str:
             parts.setdefault(f"{job.specs[0].env_id} ({job.specs[0].engine})", []).append(str(len(job.specs)))
     if parts:
         line += "; groups: " + ", ".join(f"{task} {' + '.join(sizes)}" for task, sizes in parts.items())
+    if cores:
+        line += "; workers pinned to cores " + " | ".join(",".join(map(str, sorted(own))) for own in cores)
     return line
 
 
@@ -491,7 +503,7 @@ def _run_local(
     gym_packages: list[str],
     progress: GridProgress,
     summary: GridSummary,
-    pin_workers: bool,
+    pinned: Sequence[set[int]] | None,
 ) -> None:
     # Workers come from a fork server that has imported the runner and the torch/SB3 engine once
     # (about 4 s per process otherwise): each job still gets a fresh process, forked from a parent
@@ -501,8 +513,6 @@ def _run_local(
     context.set_forkserver_preload(["clipdecay.runner", "clipdecay.engines.sb3"])
     waiting = list(jobs)
     running: dict[Any, tuple[Any, Job, set[int] | None]] = {}  # process sentinel -> (process, job, its cores)
-    pin = pin_workers and pins_workers([len(job.specs) for job in jobs], [job.timesteps for job in jobs], workers)
-    pinned = worker_cores(workers, os.sched_getaffinity(0)) if pin else None
     free_cores: list[set[int] | None] = list(pinned) if pinned else [None] * workers  # one entry per slot
     try:
         with _sigterm_as_interrupt():
