@@ -402,6 +402,28 @@ def test_workers_are_pinned_only_for_single_runs_none_longer_than_its_share(
     assert runner.pins_workers(job_runs, job_timesteps, workers) is pinned
 
 
+def test_jobs_start_with_the_most_env_steps_ties_in_the_grid_order(tmp_path) -> None:
+    suite = load_suite("quick")
+    short, long, short_too = (suite.spec("CartPole-v1", "constant", seed, {**TINY, "total_timesteps": steps})
+                              for seed, steps in ((0, 2048), (1, 4096), (2, 2048)))
+    group = (suite.spec("CartPole-v1", "linear", 0, TINY), suite.spec("CartPole-v1", "linear", 1, TINY))
+    jobs = [runner.Job((spec,), (spec.run_dir(tmp_path),)) for spec in (short, long, short_too)]
+    jobs.append(runner.Job(group, tuple(spec.run_dir(tmp_path) for spec in group)))  # 2 x 2048 steps
+    assert [job.timesteps for job in runner.start_order(jobs)] == [4096, 4096, 2048, 2048]
+    assert runner.start_order(jobs) == [jobs[1], jobs[3], jobs[0], jobs[2]]
+
+
+@pytest.mark.slow
+def test_one_worker_trains_the_longest_job_first(tmp_path) -> None:
+    suite = load_suite("quick")
+    specs = [suite.spec("CartPole-v1", "constant", seed, {**TINY, "total_timesteps": steps})
+             for seed, steps in ((0, 2048), (1, 4096))]
+    summary = runner.run_grid(specs, tmp_path, workers=1, quiet=True)
+    assert summary.exit_code == 0 and len(summary.done) == 2
+    finished = [(spec.run_dir(tmp_path) / "result.json").stat().st_mtime_ns for spec in specs]
+    assert finished[1] < finished[0], "seed 1 (4,096 steps) should have been trained before seed 0 (2,048)"
+
+
 def watch_worker_affinities(stop: threading.Event, seen: dict[int, frozenset[int]]) -> None:
     """Every 20 ms, the cores each worker (a child of the fork server) may run on, by pid. The last
     sighting of a pid counts: just after its fork a worker still has the server's cores."""

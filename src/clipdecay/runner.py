@@ -267,6 +267,15 @@ def pins_workers(job_runs: Sequence[int], job_timesteps: Sequence[int], workers:
     return single_runs and max(job_timesteps, default=0) * workers <= sum(job_timesteps)
 
 
+def start_order(jobs: Sequence[Job]) -> list[Job]:
+    """The order in which the workers take the jobs: most env steps first (``Job.timesteps``, all of a
+    job's runs), ties in the grid's order. This is Graham's LPT rule (longest processing time first;
+    1969, within 4/3 of the shortest possible grid): the longest job never starts last, to run alone
+    on one worker at the end. The classic grid's jobs are CartPole's, Acrobot's and Pendulum's groups,
+    3M, 30M and 60M env steps; in the grid's order Pendulum's would start only when CartPole's is done."""
+    return sorted(jobs, key=lambda job: -job.timesteps)
+
+
 def _local_worker_cores(jobs: Sequence[Job], workers: int) -> list[set[int]] | None:
     """The cores each local worker is kept on (``worker_cores`` of this process's usable cores), or
     None when the grid's jobs are not pinned (``pins_workers``)."""
@@ -511,7 +520,7 @@ def _run_local(
     # imported before a fork (its runtime is multithreaded), so the jax engine imports in the worker.
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["clipdecay.runner", "clipdecay.engines.sb3"])
-    waiting = list(jobs)
+    waiting = start_order(jobs)
     running: dict[Any, tuple[Any, Job, set[int] | None]] = {}  # process sentinel -> (process, job, its cores)
     free_cores: list[set[int] | None] = list(pinned) if pinned else [None] * workers  # one entry per slot
     try:
@@ -666,7 +675,7 @@ def _run_ray(jobs: Sequence[Job], gym_packages: list[str], progress: GridProgres
     board = ray.remote(StepBoard).options(num_cpus=0, scheduling_strategy=here).remote()
     pending: dict[Any, tuple[int, Job]] = {}
     try:
-        for index, planned in enumerate(jobs):
+        for index, planned in enumerate(start_order(jobs)):
             job = _prepare_job(planned, progress, summary)
             if job is None:
                 continue
