@@ -354,21 +354,26 @@ def test_ray_two_node_cluster_survives_losing_a_worker_node(tmp_path, local_grid
         ([5], 8, [[3, 2]]),
         ([2, 6], 4, [[2], [2, 2, 2]]),
         ([30, 30], 2, [[30], [30]]),  # as many groups as workers: nothing is cut
-        ([30, 30], 3, [[15, 15], [30]]),  # equal groups: the first is cut
-        ([30, 10], 3, [[15, 15], [10]]),
+        ([30, 30], 3, [[20, 10], [20, 10]]),  # a share is 20 specs: each group is cut once
+        ([30, 30, 30], 2, [[30], [15, 15], [30]]),  # 3 groups on 2 workers: the middle one is cut
+        ([30, 10], 3, [[14, 13, 3], [10]]),  # shares of 13.3 specs, cut at the nearest whole spec
         ([30, 10], 4, [[10, 10, 10], [10]]),
         ([1, 5], 3, [[1], [3, 2]]),  # a group of one cannot be cut, the other is
         ([4], 0, [[4]]),  # the single-spec jobs took every worker
         ([], 2, []),
     ],
 )
-def test_groups_are_cut_into_balanced_parts_until_every_worker_has_one(members, slots, parts) -> None:
+def test_groups_are_cut_where_they_reach_past_a_workers_share(members, slots, parts) -> None:
     assert runner.part_sizes(members, slots) == parts
 
 
-def test_the_part_to_cut_is_the_one_with_the_most_env_steps() -> None:
-    assert runner.part_sizes([10, 10], 3, steps=[100_000, 1_000_000]) == [[10], [5, 5]]
+def test_shares_are_of_env_steps_not_specs() -> None:
+    # 11M env steps on 3 workers: shares of 3.67M, so the 1M-step group is cut at 4 and 7 specs
+    assert runner.part_sizes([10, 10], 3, steps=[100_000, 1_000_000]) == [[10], [4, 3, 3]]
     assert runner.part_sizes([10, 4], 3, steps=[100_000, 1_000_000]) == [[10], [2, 2]]
+    # the classic grid on 2 workers: CartPole's, Acrobot's and Pendulum's groups of 30 (3M, 30M, 60M
+    # env steps); Pendulum's fills the first share (46.5M) with 23 specs, the rest share the second
+    assert runner.part_sizes([30, 30, 30], 2, steps=[100_000, 1_000_000, 2_000_000]) == [[30], [30], [23, 7]]
 
 
 @pytest.mark.parametrize(
@@ -456,6 +461,18 @@ def test_each_local_worker_is_kept_on_its_own_cores(tmp_path, pin_workers, capsy
     # the plan line says so: "...; workers pinned to cores 0 | 1" on 2 cores
     said = "; workers pinned to cores " + " | ".join(",".join(map(str, sorted(cores))) for cores in pinned or [])
     assert (said in capsys.readouterr().out) is bool(pin_workers and pinned)
+
+
+def test_the_classic_grid_on_two_workers_cuts_pendulums_group_at_the_first_share(tmp_path) -> None:
+    """The paper arm's 90 classic runs: Pendulum-v0's group (60M of the 93M env steps) would keep one
+    worker busy while the other ran Acrobot's and CartPole's (33M) and then idled; cut at the first
+    worker's share (46.5M), each worker gets 46-47M."""
+    specs = load_suite("paper").expand(envs=["CartPole-v1", "Acrobot-v1", "Pendulum-v0"], seeds=range(10), engine="jax")
+    jobs, _ = runner.plan(specs, tmp_path, workers=2)
+    line = runner.describe_plan(jobs, 2)
+    assert line.endswith("groups: CartPole-v1 (jax) 30, Acrobot-v1 (jax) 30, Pendulum-v0 (jax) 23 + 7"), line
+    assert [job.timesteps for job in runner.start_order(jobs)] == [46_000_000, 30_000_000, 14_000_000, 3_000_000]
+    assert not any(path.exists() for job in jobs for path in job.run_dirs)  # planning trains nothing
 
 
 def test_a_one_task_jax_grid_is_planned_as_one_contiguous_part_per_worker(tmp_path) -> None:

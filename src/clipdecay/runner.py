@@ -9,8 +9,8 @@
    an engine with ``train_group`` (the JAX engine), one job per group of specs with the same
    ``engines.group_key`` (equal but for seed, schedule and clip_range), trained as one program; a
    spec its engine cannot batch (``can_batch``: the jax engine's host-stepped envs) is a job of its
-   own. When there are fewer jobs than workers, groups are cut into contiguous parts so that every
-   worker has one (``part_sizes``).
+   own. Groups are cut into contiguous parts where they reach past a worker's share of the grid's env
+   steps (``part_sizes``), so that no worker is left idle while another trains a long group.
 2. **Execute.** ``local``: one fresh worker process per job (forked from a fork server that has
    imported torch and SB3, never from a process that trained), at most ``workers`` at a time, each
    on its own cores when ``pins_workers`` says so. A process per job isolates
@@ -32,6 +32,7 @@ Ctrl-C (or SIGTERM) stops the grid: finished runs stay, interrupted ones are lef
 from __future__ import annotations
 
 import importlib
+import math
 import multiprocessing
 import multiprocessing.connection
 import os
@@ -117,8 +118,8 @@ def plan(specs: Sequence[RunSpec], out: Path, workers: int = 1) -> tuple[list[Jo
     Raises ``ValueError`` naming the run and the field when a spec's engine cannot run it, and
     ``rundir.RunDirMismatch`` listing every directory that holds another spec; nothing is created.
 
-    :param workers: jobs the executor runs at once; groups are split until there are that many jobs
-        (``part_sizes``). 1 keeps every group whole.
+    :param workers: jobs the executor runs at once; groups are cut where they reach past a worker's
+        share of the env steps (``part_sizes``). 1 keeps every group whole.
     """
     pending, skipped = _pending(specs, out)
     return _jobs(pending, Path(out), workers), skipped
@@ -182,27 +183,40 @@ single specs would change their runs."""
 def part_sizes(members: Sequence[int], slots: int, steps: Sequence[int] | None = None) -> list[list[int]]:
     """How groups are split over workers: the sizes of each group's contiguous parts, largest first.
 
-    Group ``i`` has ``members[i]`` specs of ``steps[i]`` env steps each (default: 1). While there are
-    fewer parts than ``slots``, the group whose largest part has the most env steps (the first one on
-    a tie) is cut into one more part, among the groups that can be without a part smaller than
-    ``MIN_PART``; a group of n specs in k parts has n mod k parts of ceil(n/k) specs, then parts of
-    floor(n/k). So with at least as many groups as slots nothing is cut; otherwise the longest part
-    is as short as it can be with that many parts. ``part_sizes([30], 2) == [[15, 15]]``,
-    ``part_sizes([30, 30], 3) == [[15, 15], [30]]``, ``part_sizes([3], 2) == [[3]]``.
+    Group ``i`` has ``members[i]`` specs of ``steps[i]`` env steps each (default: 1). The groups,
+    most env steps first, are laid end to end over ``slots`` workers of an equal share of all the env
+    steps, and a group that reaches past a worker's share is cut there, at the nearest whole spec
+    (McNaughton's wrap-around rule; 1959, for jobs that may be split): at most ``slots - 1`` cuts,
+    and no worker's parts far past its share. No part has fewer than ``MIN_PART`` specs: a cut that
+    would leave one moves to the next worker's share or takes the whole rest. So a grid whose
+    largest group is past a share is not left to one worker while the others idle: the classic
+    grid's Pendulum-v0, Acrobot-v1 and CartPole-v1 groups of 30 (60M, 30M, 3M env steps) on 2
+    workers are Pendulum 23 + 7 and the others whole. ``part_sizes([30], 2) == [[15, 15]]``,
+    ``part_sizes([30, 30], 3) == [[20, 10], [20, 10]]``, ``part_sizes([3], 2) == [[3]]``.
     """
     steps = [1] * len(members) if steps is None else list(steps)
-    counts = [1] * len(members)
-
-    def largest(i: int) -> int:
-        return -(-members[i] // counts[i])  # ceil
-
-    while sum(counts) < slots:
-        cuttable = [i for i in range(len(members)) if (counts[i] + 1) * MIN_PART <= members[i]]
-        if not cuttable:
-            break
-        cut = max(cuttable, key=lambda i: (largest(i) * steps[i], -i))
-        counts[cut] += 1
-    return [[n // k + 1] * (n % k) + [n // k] * (k - n % k) for n, k in zip(members, counts, strict=True)]
+    if slots <= 1:
+        return [[n] for n in members]
+    total = sum(n * s for n, s in zip(members, steps, strict=True))
+    parts: list[list[int]] = [[] for _ in members]
+    placed = 0  # env steps laid out so far
+    worker = 0
+    for i in sorted(range(len(members)), key=lambda i: -members[i] * steps[i]):
+        left = members[i]
+        while left:
+            share_end = (worker + 1) * total / slots
+            take = left if worker == slots - 1 else min(left, math.floor((share_end - placed) / steps[i] + 0.5))
+            if left - take < MIN_PART:
+                take = left
+            elif take < MIN_PART:
+                take = 0
+            if take:
+                parts[i].append(take)
+                placed += take * steps[i]
+                left -= take
+            if left or placed >= share_end:
+                worker += 1
+    return [sorted(sizes, reverse=True) for sizes in parts]
 
 
 # --- one job, in whichever process runs it ----------------------------------------------------------
@@ -422,7 +436,7 @@ def run_grid(
     :param executor: ``local`` (worker processes on this machine) or ``ray``.
     :param workers: local: processes at a time (default: the number of cores); ray without
         ``ray_address``: the CPUs of the local Ray instance started here (default: all cores). The
-        grid's groups are split until every worker has a job (``plan``); on Ray the workers are the
+        grid's groups are cut at the workers' shares of the env steps (``plan``); on Ray the workers are the
         cluster's CPUs when the grid starts, divided by the CPUs a job asks for (``torch_threads``).
     :param ray_address: a Ray cluster to join (``auto``: the one ``ray start`` made on this machine);
         None starts a local Ray instance for the grid.
