@@ -173,11 +173,13 @@ def _jobs(specs: Sequence[RunSpec], out: Path, workers: int) -> list[Job]:
 
 
 MIN_PART = 2
-"""No group is cut into parts of fewer specs. A member's files are the same in any jax group of two or
-more (bit for bit, measured: CartPole-v1 members of groups of 2, 3, 7 and 15 against the same runs
-in a group of 30, Pendulum-v0 groups of 2 against 5), but a group of one rounds differently (after 8
+"""No group is cut into parts of fewer specs. A group of one rounds differently in training (after 8
 updates its parameters differ by 1e-7 to 4e-7 from the same member's in a group), so cutting off
-single specs would change their runs."""
+single specs would change their runs. In groups of two or more a member trains identically (bit for
+bit, measured: CartPole-v1 members of groups of 2, 3, 7 and 15 against the same runs in a group of
+30, Pendulum-v0 groups of 2 against 5, and the classic grid with Pendulum-v0's group of 30 cut into
+23 + 7, `benchmarks/measured/classic-grid-cut-epyc.md`); in that last one the exponential members'
+evaluation returns and logged loss means still differed in the last float32 digits."""
 
 
 def part_sizes(members: Sequence[int], slots: int, steps: Sequence[int] | None = None) -> list[list[int]]:
