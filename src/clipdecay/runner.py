@@ -189,8 +189,8 @@ def part_sizes(members: Sequence[int], slots: int, steps: Sequence[int] | None =
     most env steps first, are laid end to end over ``slots`` workers of an equal share of all the env
     steps, and a group that reaches past a worker's share is cut there, at the nearest whole spec
     (McNaughton's wrap-around rule; 1959, for jobs that may be split): at most ``slots - 1`` cuts,
-    and no worker's parts far past its share. No part has fewer than ``MIN_PART`` specs: a cut that
-    would leave one moves to the next worker's share or takes the whole rest. So a grid whose
+    and each worker's parts end within a few specs of its share. No part has fewer than ``MIN_PART``
+    specs: a cut that would leave one moves to the next worker's share or takes the whole rest. So a grid whose
     largest group is past a share is not left to one worker while the others idle: the classic
     grid's Pendulum-v0, Acrobot-v1 and CartPole-v1 groups of 30 (60M, 30M, 3M env steps) on 2
     workers are Pendulum 23 + 7 and the others whole. ``part_sizes([30], 2) == [[15, 15]]``,
@@ -217,7 +217,7 @@ def part_sizes(members: Sequence[int], slots: int, steps: Sequence[int] | None =
                 placed += take * steps[i]
                 left -= take
             if left or placed >= share_end:
-                worker += 1
+                worker = min(worker + 1, slots - 1)
     return [sorted(sizes, reverse=True) for sizes in parts]
 
 
