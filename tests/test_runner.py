@@ -367,6 +367,16 @@ def test_groups_are_cut_where_they_reach_past_a_workers_share(members, slots, pa
     assert runner.part_sizes(members, slots) == parts
 
 
+@pytest.mark.parametrize("slots", [1, 2, 3, 5, 8])
+def test_every_spec_is_in_one_part_and_there_are_at_most_one_cut_per_worker_boundary(slots) -> None:
+    cases = [([30, 30, 30], [100_000, 1_000_000, 2_000_000]), ([7, 3, 12, 2, 1], [5, 1, 2, 40, 3]), ([2] * 9, [1] * 9)]
+    for members, steps in cases:
+        parts = runner.part_sizes(members, slots, steps)
+        assert [sum(sizes) for sizes in parts] == members
+        assert all(size >= runner.MIN_PART for sizes, n in zip(parts, members) for size in sizes if n >= runner.MIN_PART)
+        assert sum(len(sizes) - 1 for sizes in parts) <= slots - 1
+
+
 def test_shares_are_of_env_steps_not_specs() -> None:
     # 11M env steps on 3 workers: shares of 3.67M, so the 1M-step group is cut at 4 and 7 specs
     assert runner.part_sizes([10, 10], 3, steps=[100_000, 1_000_000]) == [[10], [4, 3, 3]]
