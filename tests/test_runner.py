@@ -373,7 +373,8 @@ def test_every_spec_is_in_one_part_and_there_are_at_most_one_cut_per_worker_boun
     for members, steps in cases:
         parts = runner.part_sizes(members, slots, steps)
         assert [sum(sizes) for sizes in parts] == members
-        assert all(size >= runner.MIN_PART for sizes, n in zip(parts, members) for size in sizes if n >= runner.MIN_PART)
+        whole_or_cuttable = [sizes for sizes, n in zip(parts, members, strict=True) if n >= runner.MIN_PART]
+        assert all(size >= runner.MIN_PART for sizes in whole_or_cuttable for size in sizes)
         assert sum(len(sizes) - 1 for sizes in parts) <= slots - 1
 
 
