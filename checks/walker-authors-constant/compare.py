@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from clipdecay.analysis.load import load_runs
+from clipdecay.analysis.load import Run, load_runs
+from clipdecay.analysis.metrics import run_metrics
 from clipdecay.analysis.report import markdown_table
 
 ENV = "Walker2DBulletEnv-v0"
@@ -24,13 +25,13 @@ COLUMNS = ["clip_range", "clip_fraction", "approx_kl", "explained_variance", "en
 REPO = Path(__file__).resolve().parents[2]
 
 
-def walker_runs(root: Path, who: str) -> list[tuple[str, object]]:
+def walker_runs(root: Path, who: str) -> list[tuple[str, Run]]:
     runs = [run for run in load_runs(root).runs if run.env_id == ENV]
     runs.sort(key=lambda run: (run.schedule, run.path.name))
     return [(f"{who} {run.schedule} ({run.path.name})", run) for run in runs]
 
 
-def per_update(run) -> pd.DataFrame:
+def per_update(run: Run) -> pd.DataFrame:
     updates = run.updates.set_index("update").loc[UPDATES]
     frame = updates[COLUMNS].copy()
     frame.insert(0, "last100", run.last100_at(updates["timestep"].to_numpy()))
@@ -38,17 +39,19 @@ def per_update(run) -> pd.DataFrame:
     return frame
 
 
-def at_the_end(label: str, run) -> dict[str, object]:
+def at_the_end(label: str, run: Run) -> dict[str, object]:
+    """The report's mean_all, last100 and eval_last (``run_metrics``), and the last evaluation's pace."""
+    metrics = run_metrics(run)
     evaluations = run.evaluations
     last = evaluations[evaluations["timestep"] == evaluations["timestep"].max()]
-    means = evaluations.groupby("timestep")["return"].mean()
     return {
         "run": label,
-        **{key: round(float(value), 1) for key, value in run.returns_summary().items() if key != "episodes"},
-        "last eval: mean return": round(float(last["return"].mean()), 1),
+        "mean_all": round(metrics["mean_all"], 1),
+        "last100": round(metrics["last100"], 1),
+        "last eval: mean return": round(metrics["eval_last"], 1),
         "last eval: mean length": round(float(last["length"].mean()), 1),
         "last eval: return per step": round(float(last["return"].sum() / last["length"].sum()), 2),
-        "best eval mean over the run": round(float(means.max()), 1),
+        "best eval mean over the run": round(float(evaluations.groupby("timestep")["return"].mean().max()), 1),
     }
 
 
