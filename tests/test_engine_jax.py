@@ -389,6 +389,7 @@ def test_same_seed_same_numbers_other_seed_other_numbers(tmp_path) -> None:
     pd.testing.assert_frame_equal(rundir.read_evaluations(tmp_path / "a"), rundir.read_evaluations(tmp_path / "b"))
 
 
+@pytest.mark.slow
 def test_evaluation_never_changes_training(tmp_path) -> None:
     with_eval = jax_spec("CartPole-v1", **CARTPOLE)
     train(with_eval, tmp_path / "eval")
@@ -552,6 +553,7 @@ NEW_KINDS = {
 }
 
 
+@pytest.mark.slow
 def test_a_group_mixing_schedule_kinds_equals_single_runs(tmp_path) -> None:
     tiny = {"total_timesteps": 1024, "eval_freq": 0}  # 4 updates of 8 x 32
     specs = [jax_spec("CartPole-v1", "linear", 0, clip_range=clip, **tiny) for clip in NEW_KINDS.values()]
@@ -599,12 +601,14 @@ def test_other_engines_are_refused() -> None:
         check_spec(load_suite("paper").spec("CartPole-v1", "linear", 0))
 
 
+@pytest.mark.slow
 def test_cli_trains_with_the_jax_engine(tmp_path) -> None:
     args = ["train", "--engine", "jax", "--env", "CartPole-v1", "--schedule", "linear", "--seed", "0"]
     assert main([*args, "--timesteps", "4096", "--quiet", "--out", str(tmp_path)]) == 0
     assert rundir.is_done(tmp_path / "paper" / "jax" / "CartPole-v1" / "linear" / "seed_0")
 
 
+@pytest.mark.slow
 def test_cartpole_learns(tmp_path) -> None:
     # the paper's CartPole settings with half the budget; a random policy averages about 22
     spec = jax_spec("CartPole-v1", "linear", 0, total_timesteps=50_000, eval_freq=0)
