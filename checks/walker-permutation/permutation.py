@@ -1,0 +1,59 @@
+"""Walker2DBulletEnv-v0, 3 seeds per schedule: how small can a p-value be, and how small is it?
+
+Why: with 3 runs against 3, the report's percentile-bootstrap interval of a difference of means has
+no width when the two groups do not overlap (every resample keeps the order), so "supported" there
+says less than it seems. An exact permutation test says how often a split of the same 6 numbers
+into 3 + 3 gives a difference of means at least as large as the one observed; with 3 + 3 the
+smallest one-sided p it can give is 1/20 = 0.05: the observed split is one of C(6, 3) = 20.
+
+    .venv/bin/python checks/walker-permutation/permutation.py > checks/walker-permutation/output.md
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import pandas as pd
+
+from clipdecay.analysis.report import markdown_table
+
+ENV = "Walker2DBulletEnv-v0"
+READINGS = ["mean_all", "curve_mean", "eval_mean", "last100", "eval_last"]
+PAIRS = [("exponential", "constant"), ("exponential", "linear"), ("constant", "linear")]
+RUNS = Path(__file__).resolve().parents[2] / "results" / "report" / "runs.csv"
+
+
+def permutation_p(a: list[float], b: list[float]) -> tuple[int, int]:
+    """Splits of a + b into groups of len(a) and len(b) whose mean(first) - mean(second) is at
+    least the observed one, and the number of splits (one-sided, exact)."""
+    pool, k = a + b, len(a)
+    observed = sum(a) / k - sum(b) / len(b)
+    at_least, splits = 0, 0
+    for chosen in itertools.combinations(range(len(pool)), k):
+        first = [pool[i] for i in chosen]
+        second = [pool[i] for i in range(len(pool)) if i not in chosen]
+        splits += 1
+        at_least += sum(first) / k - sum(second) / len(second) >= observed - 1e-9
+    return at_least, splits
+
+
+def main() -> None:
+    runs = pd.read_csv(RUNS)
+    runs = runs[(runs["group"] == "paper/jax") & (runs["env_id"] == ENV)]
+    rows = []
+    for reading in READINGS:
+        for x, y in PAIRS:
+            a = runs.loc[runs["schedule"] == x, reading].tolist()
+            b = runs.loc[runs["schedule"] == y, reading].tolist()
+            at_least, splits = permutation_p(a, b)
+            rows.append([reading, f"{x} − {y}", f"{sum(a) / len(a) - sum(b) / len(b):+.1f}",
+                         f"{len(a)} v {len(b)}", f"{at_least}/{splits} = {at_least / splits:.2f}"])
+    print(f"# {ENV}, paper/jax: exact one-sided permutation test of the difference of means\n")
+    print(f"From `{RUNS.relative_to(RUNS.parents[2])}` (the report's per-run readings).\n")
+    columns = ["reading", "difference", "mean difference", "runs", "p (one-sided)"]
+    print(markdown_table(pd.DataFrame(rows, columns=columns)))
+
+
+if __name__ == "__main__":
+    main()
