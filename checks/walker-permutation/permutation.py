@@ -11,10 +11,11 @@ smallest one-sided p it can give is 1/20 = 0.05: the observed split is one of C(
 
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
+import scipy.stats
 
 from clipdecay.analysis.report import markdown_table
 
@@ -26,16 +27,13 @@ RUNS = Path(__file__).resolve().parents[2] / "results" / "report" / "runs.csv"
 
 def permutation_p(a: list[float], b: list[float]) -> tuple[int, int]:
     """Splits of a + b into groups of len(a) and len(b) whose mean(first) - mean(second) is at
-    least the observed one, and the number of splits (one-sided, exact)."""
-    pool, k = a + b, len(a)
-    observed = sum(a) / k - sum(b) / len(b)
-    at_least, splits = 0, 0
-    for chosen in itertools.combinations(range(len(pool)), k):
-        first = [pool[i] for i in chosen]
-        second = [pool[i] for i in range(len(pool)) if i not in chosen]
-        splits += 1
-        at_least += sum(first) / k - sum(second) / len(second) >= observed - 1e-9
-    return at_least, splits
+    least the observed one, and the number of splits (one-sided, exact: scipy enumerates every split)."""
+    result = scipy.stats.permutation_test(
+        (a, b), lambda x, y: np.mean(x) - np.mean(y), permutation_type="independent",
+        n_resamples=np.inf, alternative="greater",
+    )
+    splits = len(result.null_distribution)
+    return round(result.pvalue * splits), splits
 
 
 def main() -> None:
