@@ -17,6 +17,12 @@ which is the one-core baseline of the issue's goal. Every run of the
 grids must give the same returns (same specs, same seeds), which is checked, so the timings are of
 the same work. Wall time includes each worker's start-up and, on the jax engine, its compile.
 
+Where a grid's wall time goes, from its run directories: ``run s`` is the slowest run's
+``wall_seconds`` (``result.json``: from its ``spec.json`` to its ``result.json``, so with the jax
+engine's compile, but without the worker's start-up), and ``training s`` the slowest run's training
+time, its last ``updates.csv`` row's env steps over its fps (the clock SB3's fps counts: after the
+compile, before ``model.zip``). The speed-up is printed for both the wall and the training time.
+
 With ``--engine jax`` a JAX task's grid is one group, which the runner cuts into one part per worker
 (README, "Running a grid"); a host-stepped task (``--suite paper --env HopperBulletEnv-v0``) runs one
 job per spec on either engine, so ``--engine sb3`` and ``--engine jax`` on it compare the engines on
@@ -69,6 +75,17 @@ def timed_grid(specs, out: Path, cores: int | None = None, **options) -> float:
     return wall
 
 
+def time_split(specs, out: Path) -> tuple[float, float]:
+    """The slowest run's ``wall_seconds`` and the slowest run's training seconds in grid ``out``."""
+    run_seconds, training_seconds = [], []
+    for spec in specs:
+        run_dir = spec.run_dir(out)
+        run_seconds.append(rundir.read_result(run_dir)["wall_seconds"])
+        last = rundir.read_updates(run_dir).iloc[-1]
+        training_seconds.append(last["timestep"] / last["fps"])
+    return max(run_seconds), max(training_seconds)
+
+
 def ray_start_seconds(cpus: int) -> float:
     """Seconds to start and stop an empty local Ray instance (the executor's fixed cost)."""
     import ray
@@ -102,6 +119,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="grid-scaling-") as scratch:
         outs = {name: Path(scratch) / name for name in args.configs}
         walls = {name: timed_grid(specs, outs[name], **CONFIGS[name]) for name in args.configs}
+        splits = {name: time_split(specs, outs[name]) for name in args.configs}
         first = args.configs[0]
         for spec in specs:  # the same work in every config: identical returns, run by run
             reference = rundir.read_monitor(spec.run_dir(outs[first]))["r"].tolist()
@@ -110,17 +128,21 @@ def main() -> None:
 
     print(f"grid: {len(specs)} runs of {args.env} ({specs[0].engine} engine) x {args.timesteps} env steps ({steps} in all)")
     print(f"machine: {roofline.describe_machine()}\n")
-    print("| executor | workers | cores | wall s | env steps/s |")
-    print("|---|---|---|---|---|")
+    print("| executor | workers | cores | wall s | env steps/s | run s (slowest) | training s (slowest) |")
+    print("|---|---|---|---|---|---|---|")
     for name, wall in walls.items():
         config = CONFIGS[name]
         cores = config.get("cores", len(os.sched_getaffinity(0)))
         executor = config.get("executor", "local") + (" (shared cores)" if config.get("pin_workers") is False else "")
-        print(f"| {executor} | {config['workers']} | {cores} | {wall:.1f} | {steps / wall:,.0f} |")
+        run_s, training_s = splits[name]
+        print(f"| {executor} | {config['workers']} | {cores} | {wall:.1f} | {steps / wall:,.0f} "
+              f"| {run_s:.1f} | {training_s:.1f} |")
     print()
     if "local-1-core" in walls and "local-2" in walls:
         speed_up = walls["local-1-core"] / walls["local-2"]
-        print(f"speed-up, 2 workers over 1 worker on one core (local): {speed_up:.2f}x (goal >= 1.8x)")
+        training_up = splits["local-1-core"][1] / splits["local-2"][1]
+        print(f"speed-up, 2 workers over 1 worker on one core (local): {speed_up:.2f}x (goal >= 1.8x); "
+              f"of the training time alone: {training_up:.2f}x")
     if "local-2-shared" in walls and "local-2" in walls:
         pinned_gain = walls["local-2-shared"] / walls["local-2"]
         print(f"the runner's default (single runs pinned), over both workers on every core: {pinned_gain:.2f}x")
