@@ -352,13 +352,19 @@ def _train_compiled(
     runner = stack(*[init(member) for member in one_by_one])  # one by one: see _compiled
 
     alive = [True] * n_members
-    started = time.time()
+    started = ready = time.time()
+    plans = update_plans(0, k, n_updates, config.n_steps, evaluate_every, slots)
+    pending = chunk(runner, members, eval_keys, plans)
     for start in range(0, n_updates, k):
-        plans = update_plans(start, k, n_updates, config.n_steps, evaluate_every, slots)
-        call_started = time.time()
-        runner, out = chunk(runner, members, eval_keys, plans)
+        runner, out = pending
+        # Dispatch is asynchronous: the next call is queued on its predecessor's (not yet ready) state and
+        # computes while this one's files are written below, so the host's writing hides behind it.
+        next_plans = update_plans(start + k, k, n_updates, config.n_steps, evaluate_every, slots)
+        if start + k < n_updates:
+            pending = chunk(runner, members, eval_keys, next_plans)
         out = jax.device_get(out)  # the one host synchronisation of the call
-        call_seconds = time.time() - call_started
+        call_started, ready = ready, time.time()  # the call's share of the wall: since the last one was ready
+        call_seconds = ready - call_started
         n_active = int(plans.active.sum())
         episodes = _Episodes(out.episodes, start, config)
         for slot in range(n_active):
@@ -390,6 +396,7 @@ def _train_compiled(
                 break
         if not any(alive):
             break
+        plans = next_plans
     for m, member_files in enumerate(files):
         if alive[m]:
             final = jax.tree.map(operator.itemgetter(m), (runner.learner.params, runner.norm))
