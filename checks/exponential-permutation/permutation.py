@@ -1,4 +1,5 @@
-"""Walker2DBulletEnv-v0, 3 seeds per schedule: how small can a p-value be, and how small is it?
+"""The paper's "exponential is best on Walker and Half-Cheetah", 3 seeds per schedule: how small
+can a p-value be, and how small is it?
 
 Why: with 3 runs against 3, the report's percentile-bootstrap interval of a difference of means has
 no width when the two groups do not overlap (every resample keeps the order), so "supported" there
@@ -6,7 +7,7 @@ says less than it seems. An exact permutation test says how often a split of the
 into 3 + 3 gives a difference of means at least as large as the one observed; with 3 + 3 the
 smallest one-sided p it can give is 1/20 = 0.05: the observed split is one of C(6, 3) = 20.
 
-    .venv/bin/python checks/walker-permutation/permutation.py > checks/walker-permutation/output.md
+    .venv/bin/python checks/exponential-permutation/permutation.py > checks/exponential-permutation/output.md
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import scipy.stats
 
 from clipdecay.analysis.report import markdown_table
 
-ENV = "Walker2DBulletEnv-v0"
+ENVS = ["Walker2DBulletEnv-v0", "HalfCheetahBulletEnv-v0"]
 READINGS = ["mean_all", "curve_mean", "eval_mean", "last100", "eval_last"]
 PAIRS = [("exponential", "constant"), ("exponential", "linear"), ("constant", "linear")]
 RUNS = Path(__file__).resolve().parents[2] / "results" / "report" / "runs.csv"
@@ -38,20 +39,21 @@ def permutation_p(a: list[float], b: list[float]) -> tuple[int, int]:
 
 def main() -> None:
     runs = pd.read_csv(RUNS)
-    runs = runs[(runs["group"] == "paper/jax") & (runs["env_id"] == ENV)]
-    rows = []
-    for reading in READINGS:
-        for x, y in PAIRS:
-            a = runs.loc[runs["schedule"] == x, reading].tolist()
-            b = runs.loc[runs["schedule"] == y, reading].tolist()
-            at_least, splits = permutation_p(a, b)
-            rows.append([reading, f"{x} − {y}", f"{sum(a) / len(a) - sum(b) / len(b):+.1f}",
-                         f"{len(a)} v {len(b)}", f"{at_least}/{splits} = {at_least / splits:.2f}"])
-    print(f"# {ENV}, paper/jax: exact one-sided permutation test of the difference of means\n")
-    print(f"From `{RUNS.relative_to(RUNS.parents[2])}` (the report's per-run readings).\n")
+    print("# Exact one-sided permutation test of the difference of means, paper/jax\n")
+    print(f"From `{RUNS.relative_to(RUNS.parents[2])}` (the report's per-run readings).")
     columns = ["reading", "difference", "mean difference", "runs", "p (one-sided)"]
-    print(markdown_table(pd.DataFrame(rows, columns=columns)))
-
+    for env_id in ENVS:
+        env_runs = runs[(runs["group"] == "paper/jax") & (runs["env_id"] == env_id)]
+        rows = []
+        for reading in READINGS:
+            for x, y in PAIRS:
+                a = env_runs.loc[env_runs["schedule"] == x, reading].tolist()
+                b = env_runs.loc[env_runs["schedule"] == y, reading].tolist()
+                at_least, splits = permutation_p(a, b)
+                rows.append([reading, f"{x} − {y}", f"{sum(a) / len(a) - sum(b) / len(b):+.1f}",
+                             f"{len(a)} v {len(b)}", f"{at_least}/{splits} = {at_least / splits:.2f}"])
+        print(f"\n## {env_id}\n")
+        print(markdown_table(pd.DataFrame(rows, columns=columns)))
 
 if __name__ == "__main__":
     main()
