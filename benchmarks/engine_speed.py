@@ -49,7 +49,6 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import multiprocessing
-import os
 import statistics
 import sys
 import tempfile
@@ -83,8 +82,7 @@ def prepare_process(cores: int | None) -> None:
     (``save_compiled_policy``). Like the imports of sbx and rejax, which their timings leave out, it is
     a cost of the process, not of the run: a grid's worker pays it once for all its runs.
     """
-    if cores is not None:
-        os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[:cores]))
+    roofline.pin_cores(cores)
     import torch
 
     torch.optim.Adam([torch.zeros(1, requires_grad=True)])

@@ -71,6 +71,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import roofline  # benchmarks/roofline.py: pin_cores (its imports are the standard library's, so a peer's venv loads it)
+
 HERE = Path(__file__).resolve().parent
 VENVS = HERE / ".peers-venv"
 PEER_ENVS = ("CartPole-v1", "Acrobot-v1")
@@ -354,8 +356,7 @@ def _child_rejax(spec: dict[str, Any], members: int) -> dict[str, Any]:
 
 
 def child_main(peer: str, members: int, cores: int | None) -> None:
-    if cores is not None:
-        os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[:cores]))
+    roofline.pin_cores(cores)
     spec = json.loads(sys.stdin.read())
     result = {"sbx": _child_sbx, "rejax": _child_rejax}[peer](spec, members)
     result["cores"] = len(os.sched_getaffinity(0))

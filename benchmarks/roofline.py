@@ -75,9 +75,20 @@ def describe_machine() -> str:
 
 
 def pin_cores(cores: int | None) -> None:
-    """Keep this process on its first ``cores`` cores (None: leave it as it is)."""
-    if cores is not None:
-        os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[:cores]))
+    """Keep this process, every thread of it, on its first ``cores`` cores (None: leave it as it is).
+
+    Every thread, because ``os.sched_setaffinity(0, ...)`` sets the calling thread's mask only: threads
+    that exist already keep theirs, and only threads made later inherit it. XLA's CPU thread pool is made
+    when the JAX backend starts, which importing ``clipdecay.engines.jax.envs`` already does; pinned after
+    that, a "one-core" process computed on both cores of this machine (session 14: CartPole's group of 30,
+    249.5 ms per update under ``taskset -c 0`` against 147.0 ms pinned this way, with more CPU seconds
+    than wall seconds).
+    """
+    if cores is None:
+        return
+    keep = set(sorted(os.sched_getaffinity(0))[:cores])
+    for thread in os.listdir("/proc/self/task"):
+        os.sched_setaffinity(int(thread), keep)
 
 
 def group_specs(

@@ -73,6 +73,26 @@ def test_roofline_smoke(tmp_path: Path) -> None:
     assert f"{result['ceiling']:,.0f}" in rows[0]
 
 
+def test_pin_cores_keeps_threads_made_before_it_on_the_cores() -> None:
+    """``roofline.pin_cores`` after the JAX backend has started: XLA's pool threads, made before the
+    call, are kept on the first core too, not only the calling thread (which ``sched_setaffinity(0)``
+    alone would pin, leaving the pool on every core)."""
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs 2 usable cores to tell one core from all")
+    program = (
+        "import os, sys; sys.path.insert(0, sys.argv[1]);"
+        "import jax; jax.devices();"  # the CPU client and its thread pool
+        "threads = os.listdir('/proc/self/task'); assert len(threads) > 1, threads;"
+        "import roofline; roofline.pin_cores(1);"
+        "print({len(os.sched_getaffinity(int(t))) for t in os.listdir('/proc/self/task')})"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", program, str(BENCHMARKS)], capture_output=True, text=True, timeout=120, env=_env()
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.strip() == "{1}", done.stdout
+
+
 def test_roofline_refuses_a_host_stepped_task() -> None:
     """A task without a compiled rollout is a usage error, not a silent row."""
     env = _env()
