@@ -56,7 +56,6 @@ import time
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from clipdecay.engines.jax.envs import is_jax_env
 from clipdecay.spec import RunSpec, load_suite
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -224,6 +223,10 @@ def main() -> None:
                         help=f"also sbx and rejax on {', '.join(peers.PEER_ENVS)} (own venvs; network)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("runs/engine-speed.md"), help="the Markdown table")
     args = parser.parse_args()
+    # imported here, not at the top: each measurement's spawned process imports this module, and must
+    # pin its cores (prepare_process) before anything starts JAX's backend (roofline.pin_cores)
+    from clipdecay.engines.jax.envs import is_jax_env
+
     budgets = dict(DEFAULT_TIMESTEPS)
     for pair in args.timesteps:
         env_id, _, steps = pair.partition("=")

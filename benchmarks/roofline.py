@@ -77,15 +77,25 @@ def describe_machine() -> str:
 def pin_cores(cores: int | None) -> None:
     """Keep this process, every thread of it, on its first ``cores`` cores (None: leave it as it is).
 
+    Call it before the JAX backend starts (importing ``clipdecay.engines.jax.envs`` starts it): XLA's
+    CPU client sizes its thread pools from the cores the process may run on when it is made, so a
+    process pinned later keeps a pool sized for every core, time-sharing the one it is left (session
+    15: two ``tf_XLAEigen`` and two ``llvm-worker`` threads on one core, against one each when pinned
+    first). A late call is refused rather than measured.
+
     Every thread, because ``os.sched_setaffinity(0, ...)`` sets the calling thread's mask only: threads
-    that exist already keep theirs, and only threads made later inherit it. XLA's CPU thread pool is made
-    when the JAX backend starts, which importing ``clipdecay.engines.jax.envs`` already does; pinned after
-    that, a "one-core" process computed on both cores of this machine (session 14: CartPole's group of 30,
-    249.5 ms per update under ``taskset -c 0`` against 147.0 ms pinned this way, with more CPU seconds
-    than wall seconds).
+    that exist already (torch's, say) keep theirs, and only threads made later inherit it.
     """
     if cores is None:
         return
+    if "jax" in sys.modules:
+        from jax._src import xla_bridge  # no public API says whether the backends exist yet
+
+        if xla_bridge.backends_are_initialized():
+            raise RuntimeError(
+                f"pin_cores({cores}) after the JAX backend started: XLA's thread pools are already sized for"
+                f" {len(os.sched_getaffinity(0))} cores. Pin first, then import clipdecay.engines.jax."
+            )
     keep = set(sorted(os.sched_getaffinity(0))[:cores])
     for thread in os.listdir("/proc/self/task"):
         os.sched_setaffinity(int(thread), keep)
@@ -305,13 +315,13 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.repeats < 1 or min(args.members) < 1:
         parser.error("--repeats and --members must be at least 1")
+    pin_cores(args.cores)  # before the import below starts JAX's backend
     from clipdecay.engines.jax.envs import is_jax_env
     from clipdecay.spec import parse_overrides
 
     not_jax = [env_id for env_id in args.envs if not is_jax_env(env_id)]
     if not_jax:
         parser.error(f"not JAX environments (no compiled rollout to time): {', '.join(not_jax)}")
-    pin_cores(args.cores)
     overrides = parse_overrides(args.set)
 
     results = []

@@ -73,24 +73,51 @@ def test_roofline_smoke(tmp_path: Path) -> None:
     assert f"{result['ceiling']:,.0f}" in rows[0]
 
 
+def _run_program(program: str) -> subprocess.CompletedProcess[str]:
+    """``program`` in a fresh interpreter, with benchmarks/ importable as its first argument."""
+    return subprocess.run(
+        [sys.executable, "-c", program, str(BENCHMARKS)], capture_output=True, text=True, timeout=180, env=_env()
+    )
+
+
 def test_pin_cores_keeps_threads_made_before_it_on_the_cores() -> None:
-    """``roofline.pin_cores`` after the JAX backend has started: XLA's pool threads, made before the
-    call, are kept on the first core too, not only the calling thread (which ``sched_setaffinity(0)``
-    alone would pin, leaving the pool on every core)."""
+    """``roofline.pin_cores`` pins every thread of the process, not only the calling one (which
+    ``sched_setaffinity(0)`` alone would pin, leaving a thread made earlier on every core)."""
     if len(os.sched_getaffinity(0)) < 2:
         pytest.skip("needs 2 usable cores to tell one core from all")
-    program = (
-        "import os, sys; sys.path.insert(0, sys.argv[1]);"
-        "import jax; jax.devices();"  # the CPU client and its thread pool
-        "threads = os.listdir('/proc/self/task'); assert len(threads) > 1, threads;"
+    done = _run_program(
+        "import os, sys, threading; sys.path.insert(0, sys.argv[1]);"
+        "stop = threading.Event(); thread = threading.Thread(target=stop.wait); thread.start();"
         "import roofline; roofline.pin_cores(1);"
-        "print({len(os.sched_getaffinity(int(t))) for t in os.listdir('/proc/self/task')})"
-    )
-    done = subprocess.run(
-        [sys.executable, "-c", program, str(BENCHMARKS)], capture_output=True, text=True, timeout=120, env=_env()
+        "print(len(os.sched_getaffinity(thread.native_id)), len(os.listdir('/proc/self/task'))); stop.set()"
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    assert done.stdout.strip() == "{1}", done.stdout
+    assert done.stdout.split() == ["1", "2"], done.stdout
+
+
+def test_pin_cores_refuses_once_the_jax_backend_has_started() -> None:
+    """Pinned after the backend starts, XLA's thread pools stay sized for every core and time-share the
+    one left: a measurement that is not what it says, so it is an error that says to pin first."""
+    done = _run_program(
+        "import os, sys; sys.path.insert(0, sys.argv[1]);"
+        "import jax; jax.devices(); before = os.sched_getaffinity(0);"
+        "import roofline\n"
+        "try:\n    roofline.pin_cores(1)\n"
+        "except RuntimeError as error:\n    print(error); assert os.sched_getaffinity(0) == before"
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "Pin first" in done.stdout, done.stdout
+
+
+def test_a_measurement_process_is_pinned_before_it_starts_jax() -> None:
+    """``engine_speed.measure(cores=1, ...)`` runs in a spawned process that imports engine_speed; if that
+    import started JAX's backend, the pin in its initializer would be refused (the test above)."""
+    done = _run_program(
+        "import sys; sys.path.insert(0, sys.argv[1]); import engine_speed, roofline;"
+        "print(engine_speed.measure(1, roofline.describe_machine))"
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "1 cores usable" in done.stdout, done.stdout
 
 
 def test_roofline_refuses_a_host_stepped_task() -> None:
