@@ -5,6 +5,11 @@ evaluation off, sorted by cumulative time (the README's "The jax engine: speed")
 
     .venv/bin/python benchmarks/profile_run.py CartPole-v1 100000 > benchmarks/measured/profile-cartpole.txt
     taskset -c 0 .venv/bin/python benchmarks/profile_run.py CartPole-v1 100000 30   # a group of 30, one core
+    taskset -c 0 .venv/bin/python benchmarks/profile_run.py Acrobot-v1 98304 1 warm  # after one unprofiled run
+
+``warm`` profiles a second run in the same process, after a first that is not profiled: the second
+finds its programs in JAX's in-memory cache, so its wall is what a run costs beyond compiling and the
+one-time work of a process's first run.
 """
 
 import cProfile
@@ -33,16 +38,24 @@ jax.monitoring.register_event_duration_secs_listener(on_duration)
 env_id = sys.argv[1] if len(sys.argv) > 1 else "CartPole-v1"
 steps = int(sys.argv[2]) if len(sys.argv) > 2 else 100000
 members = int(sys.argv[3]) if len(sys.argv) > 3 else 1
+warm = len(sys.argv) > 4 and sys.argv[4] == "warm"
 specs = roofline.group_specs(env_id, members, {"total_timesteps": steps})
 torch.optim.Adam([torch.zeros(1, requires_grad=True)])
 with tempfile.TemporaryDirectory() as out:
-    run_dirs = [Path(out) / f"run_{index}" for index in range(members)]
+    def run(name: str) -> None:
+        run_dirs = [Path(out) / name / f"run_{index}" for index in range(members)]
+        train(specs[0], run_dirs[0]) if members == 1 else train_group(specs, run_dirs)
+
+    if warm:
+        run("first")
+        compile_seconds[0] = 0.0
     profile = cProfile.Profile()
     started = time.perf_counter()
     profile.enable()
-    train(specs[0], run_dirs[0]) if members == 1 else train_group(specs, run_dirs)
+    run("profiled")
     profile.disable()
     wall = time.perf_counter() - started
 net = wall - compile_seconds[0]
-print(f"{members} member(s) x {steps} steps: wall {wall:.2f} compile {compile_seconds[0]:.2f} net {net:.2f}")
+label = f"{members} member(s) x {steps} steps" + (" (warm)" if warm else "")
+print(f"{label}: wall {wall:.2f} compile {compile_seconds[0]:.2f} net {net:.2f}")
 pstats.Stats(profile).sort_stats("cumulative").print_stats(45)
