@@ -12,6 +12,7 @@ finds its programs in JAX's in-memory cache, so its wall is what a run costs bey
 one-time work of a process's first run.
 """
 
+import argparse
 import cProfile
 import pstats
 import sys
@@ -20,33 +21,41 @@ import time
 from pathlib import Path
 
 import jax
-import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import engine_speed  # noqa: E402  (COMPILE_EVENTS, prepare_process: the same clock rules)
 import roofline  # noqa: E402  (group_specs: the runner's group, as the ceiling measures it)
 from clipdecay.engines.jax import train, train_group  # noqa: E402
 
+parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+parser.add_argument("env_id", nargs="?", default="CartPole-v1", help="a JAX task of the paper suite")
+parser.add_argument("steps", nargs="?", type=int, default=100000, help="env steps per member")
+parser.add_argument("members", nargs="?", type=int, default=1, help="1: train(); more: train_group()")
+parser.add_argument("warm", nargs="?", choices=["warm"], help="profile the process's second run")
+args = parser.parse_args()
+if args.steps < 1 or args.members < 1:
+    parser.error("steps and members must be at least 1")
 compile_seconds = [0.0]
 
 
 def on_duration(event: str, duration: float, **_: object) -> None:
-    if event.startswith("/jax/core/compile/"):
+    if event.startswith(engine_speed.COMPILE_EVENTS):
         compile_seconds[0] += duration
 
 
 jax.monitoring.register_event_duration_secs_listener(on_duration)
-env_id = sys.argv[1] if len(sys.argv) > 1 else "CartPole-v1"
-steps = int(sys.argv[2]) if len(sys.argv) > 2 else 100000
-members = int(sys.argv[3]) if len(sys.argv) > 3 else 1
-warm = len(sys.argv) > 4 and sys.argv[4] == "warm"
-specs = roofline.group_specs(env_id, members, {"total_timesteps": steps})
-torch.optim.Adam([torch.zeros(1, requires_grad=True)])
+specs = roofline.group_specs(args.env_id, args.members, {"total_timesteps": args.steps})
+engine_speed.prepare_process(None)  # the process's first torch optimizer, before the clock
 with tempfile.TemporaryDirectory() as out:
-    def run(name: str) -> None:
-        run_dirs = [Path(out) / name / f"run_{index}" for index in range(members)]
-        train(specs[0], run_dirs[0]) if members == 1 else train_group(specs, run_dirs)
 
-    if warm:
+    def run(name: str) -> None:
+        run_dirs = [Path(out) / name / f"run_{index}" for index in range(args.members)]
+        if args.members == 1:
+            train(specs[0], run_dirs[0])
+        else:
+            train_group(specs, run_dirs)
+
+    if args.warm:
         run("first")
         compile_seconds[0] = 0.0
     profile = cProfile.Profile()
@@ -56,6 +65,6 @@ with tempfile.TemporaryDirectory() as out:
     profile.disable()
     wall = time.perf_counter() - started
 net = wall - compile_seconds[0]
-label = f"{members} member(s) x {steps} steps" + (" (warm)" if warm else "")
+label = f"{args.members} member(s) x {args.steps} steps" + (" (warm)" if args.warm else "")
 print(f"{label}: wall {wall:.2f} compile {compile_seconds[0]:.2f} net {net:.2f}")
 pstats.Stats(profile).sort_stats("cumulative").print_stats(45)
