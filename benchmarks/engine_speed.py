@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import math
 import multiprocessing
 import statistics
 import sys
@@ -188,6 +189,12 @@ def time_host_parts(spec: RunSpec) -> dict[str, float]:
     }
 
 
+# Issue 10's goals for the jax engine, each read round by round (``goal_verdict``)
+CEILING_GOAL = 0.85  # of its ceiling, for a single run and for a group
+REJAX_GOAL = 1.1  # x rejax's rate at the same member count, measured in the same round
+SIGN_TEST_LEVEL = 0.05  # a goal is met (or not met) only when the rounds say so at this level
+
+
 class Timing(NamedTuple):
     """One engine's run: env steps, wall seconds of the call, and the compile seconds in it."""
 
@@ -201,6 +208,18 @@ class Timing(NamedTuple):
         return self.steps / (self.first - self.compile)
 
 
+class TaskRound(NamedTuple):
+    """One round of one task: every row's timing, and the ceilings measured beside them."""
+
+    timings: dict[str, Timing]  # row name -> its run
+    kinds: dict[str, str]  # row name -> "sb3", "jax", "sbx" or "rejax"
+    sizes: dict[str, int]  # row name -> its member count, whose ceiling it is set against
+    ceilings: dict[int, dict[str, Any]]  # member count -> roofline.measure_ceiling's result
+    host_parts: dict[str, float] | None  # a host-stepped task's parts of one rollout (time_host_parts)
+    unavailable: dict[str, str]  # peer row name -> why it was not measured
+    peer_versions: dict[str, dict[str, str]]
+
+
 def measure(cores: int | None, function: Any, *args: Any) -> dict[str, Any]:
     """``function(*args)`` alone in a fresh spawned process pinned to ``cores`` cores."""
     context = multiprocessing.get_context("spawn")
@@ -208,6 +227,124 @@ def measure(cores: int | None, function: Any, *args: Any) -> dict[str, Any]:
         1, mp_context=context, initializer=prepare_process, initargs=(cores,)
     ) as pool:
         return pool.submit(function, *args).result()
+
+
+def sign_test_p(above: int, rounds: int) -> float:
+    """One-sided sign test: the chance of at least ``above`` of ``rounds`` fair coin flips landing up.
+    ``sign_test_p(5, 5) == 1 / 32``, ``sign_test_p(0, 5) == 1.0``."""
+    return sum(math.comb(rounds, k) for k in range(above, rounds + 1)) / 2**rounds
+
+
+def goal_verdict(values: list[float], goal: float) -> str:
+    """"met", "not met" or "not decided" for a goal of ``values >= goal``, one value per round.
+
+    A round's value is a ratio of two measurements made minutes apart in that round, so the machine's
+    drift between rounds cancels in it but its noise within a round does not. Read as a sign test: met
+    when so many rounds reach the goal that a ratio whose median sat at the goal would give that
+    many at most ``SIGN_TEST_LEVEL`` of the time (5 of 5 rounds: 1/32), not met when as few do (0 of
+    5), otherwise not decided. ``goal_verdict([0.9, 0.88, 0.91, 0.86, 0.95], 0.85) == "met"``,
+    ``goal_verdict([0.9, 0.8, 0.91, 0.86, 0.95], 0.85) == "not decided"``."""
+    above = sum(value >= goal for value in values)
+    if sign_test_p(above, len(values)) <= SIGN_TEST_LEVEL:
+        return "met"
+    if sign_test_p(len(values) - above, len(values)) <= SIGN_TEST_LEVEL:
+        return "not met"
+    return "not decided"
+
+
+def spread(values: list[float], digits: str, unit: str = "") -> str:
+    """The median of ``values``, with their range over rounds when there is more than one.
+    ``spread([0.9, 0.8, 1.0], ".2f") == "0.90 (0.80-1.00)"``, ``spread([88.0], ".0f", "%") == "88%"``."""
+    median = format(statistics.median(values), digits) + unit
+    return median if len(values) == 1 else f"{median} ({min(values):{digits}}-{max(values):{digits}}{unit})"
+
+
+def measure_task(env_id: str, suite: Any, steps: int, args: argparse.Namespace, ceilings_first: bool) -> TaskRound:
+    """One round of ``env_id``: sb3, jax, the jax group and the peers, each in its own process, and the
+    ceilings of their member counts, measured before the rows when ``ceilings_first``, else after."""
+    from clipdecay.engines.jax.envs import is_jax_env
+
+    overrides = {"total_timesteps": steps, "eval_freq": 0}
+    spec = suite.spec(env_id, "constant", 0, overrides)
+    jax_spec = suite.spec(env_id, "constant", 0, overrides, engine="jax")
+    members = {"jax": [jax_spec]}
+    if is_jax_env(env_id):  # a host-stepped task's group would run its members one after another
+        group = roofline.group_specs(env_id, len(suite.schedules) * args.group_seeds, overrides)
+        members[f"jax group of {len(group)}"] = group
+    task = TaskRound({}, {"sb3": "sb3"}, {"sb3": 1}, {}, None, {}, {})
+
+    def measure_ceilings() -> None:
+        for specs in members.values() if is_jax_env(env_id) else ():
+            ceiling = measure(args.cores, roofline.measure_ceiling, specs, args.ceiling_repeats)
+            task.ceilings[len(specs)] = ceiling
+            print(f"{env_id} ceiling x{len(specs)}: {ceiling['ceiling']:,.0f} steps/s", flush=True)
+
+    if ceilings_first:
+        measure_ceilings()
+    result = measure(args.cores, time_sb3, spec)
+    task.timings["sb3"] = Timing(result["steps"], result["wall"], 0.0)
+    for name, specs in members.items():
+        result = measure(args.cores, time_jax, specs)
+        task.timings[name], task.kinds[name], task.sizes[name] = (
+            Timing(result["steps"], result["wall"], result["compile"]), "jax", len(specs))
+    if args.peers and env_id in peers.PEER_ENVS:
+        group_size = len(members[f"jax group of {len(group)}"]) if is_jax_env(env_id) else 0
+        for result in peers.rows_for(env_id, spec, group_size, args.cores):
+            name = peers.row_name(result)
+            task.kinds[name], task.sizes[name] = result["peer"], result["members"]
+            if "error" in result:
+                task.unavailable[name] = result["error"]
+                continue
+            # rejax compiles ahead of time (seconds exclude it), sbx inside learn (JAX's events)
+            wall = result["seconds"] + (result["compile"] if result["peer"] == "rejax" else 0.0)
+            task.timings[name] = Timing(result["steps"], wall, result["compile"])
+            task.peer_versions[name] = result.get("versions", {})
+    if not ceilings_first:
+        measure_ceilings()
+    if not is_jax_env(env_id):
+        task = task._replace(host_parts=measure(args.cores, time_host_parts, jax_spec))
+    for name, timing in task.timings.items():
+        print(f"{env_id} {name}: {timing}", flush=True)
+    return task
+
+
+def row_ratios(rounds: list[TaskRound], name: str) -> dict[str, list[float]]:
+    """Row ``name``'s ratios, one per round in which it and its reference were measured: "sb3" (x the
+    sb3 run), "ceiling" (of the ceiling of its member count), "rejax" (x rejax at its member count;
+    jax rows only)."""
+    ratios: dict[str, list[float]] = {"sb3": [], "ceiling": [], "rejax": []}
+    for task in rounds:
+        if name not in task.timings:
+            continue
+        rate, size = task.timings[name].rate, task.sizes[name]
+        if "sb3" in task.timings:
+            ratios["sb3"].append(rate / task.timings["sb3"].rate)
+        if size in task.ceilings:
+            ratios["ceiling"].append(rate / task.ceilings[size]["ceiling"])
+        rejax = [other for other, kind in task.kinds.items() if kind == "rejax" and task.sizes[other] == size]
+        if task.kinds[name] == "jax" and rejax and rejax[0] in task.timings:
+            ratios["rejax"].append(rate / task.timings[rejax[0]].rate)
+    return ratios
+
+
+def goal_lines(env_id: str, rounds: list[TaskRound]) -> list[str]:
+    """The goals of the jax rows of ``env_id``, each with its value round by round and its verdict."""
+    lines = []
+    for name, kind in rounds[0].kinds.items():
+        if kind != "jax":
+            continue
+        ratios = row_ratios(rounds, name)
+        for key, goal, unit in (("ceiling", CEILING_GOAL, "of its ceiling"), ("rejax", REJAX_GOAL, "x rejax")):
+            values = ratios[key]
+            if values:
+                shown = ", ".join(f"{100 * v:.0f}%" if key == "ceiling" else f"{v:.2f}" for v in values)
+                target = f"{100 * goal:.0f}%" if key == "ceiling" else f"{goal}x"
+                above = sum(v >= goal for v in values)
+                lines.append(
+                    f"- {env_id}, {name}, at least {target} {unit}: **{goal_verdict(values, goal)}** "
+                    f"({above} of {len(values)} rounds reach it: {shown})"
+                )
+    return lines
 
 
 def main() -> None:
@@ -219,99 +356,76 @@ def main() -> None:
     parser.add_argument("--cores", type=int, default=None, help="pin each measurement to this many cores")
     parser.add_argument("--ceiling-repeats", type=int, default=roofline.DEFAULT_REPEATS,
                         help="timed calls of each program of the ceiling (benchmarks/roofline.py)")  # fmt: skip
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="measure every task's rows and ceilings this many times, rows first then ceilings "
+                             "first by turns; ratios are taken within a round")  # fmt: skip
     parser.add_argument("--peers", action="store_true",
                         help=f"also sbx and rejax on {', '.join(peers.PEER_ENVS)} (own venvs; network)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("runs/engine-speed.md"), help="the Markdown table")
     args = parser.parse_args()
-    # imported here, not at the top: each measurement's spawned process imports this module, and must
-    # pin its cores (prepare_process) before anything starts JAX's backend (roofline.pin_cores)
-    from clipdecay.engines.jax.envs import is_jax_env
-
+    if args.rounds < 1:
+        parser.error(f"--rounds must be at least 1, got {args.rounds}")
     budgets = dict(DEFAULT_TIMESTEPS)
     for pair in args.timesteps:
         env_id, _, steps = pair.partition("=")
         budgets[env_id] = int(steps)
 
     suite = load_suite("paper")
+    by_task: dict[str, list[TaskRound]] = {env_id: [] for env_id in args.envs}
+    for index in range(args.rounds):
+        for env_id in args.envs:
+            print(f"round {index + 1} of {args.rounds}: {env_id}", flush=True)
+            by_task[env_id].append(measure_task(env_id, suite, budgets[env_id], args, ceilings_first=index % 2 == 1))
+
     rows: list[tuple[str, ...]] = []
     host_rows: list[tuple[str, ...]] = []
-    ceiling_rows: list[dict[str, Any]] = []
-    unavailable: list[tuple[str, str, str]] = []  # (task, peer, why)
-    peer_versions: dict[str, dict[str, str]] = {}
-    for env_id in args.envs:
-        overrides = {"total_timesteps": budgets[env_id], "eval_freq": 0}
-        spec = suite.spec(env_id, "constant", 0, overrides)
-        jax_spec = suite.spec(env_id, "constant", 0, overrides, engine="jax")
-        rollouts = -(-spec.total_timesteps // (spec.n_steps * spec.n_envs))
-
-        result = measure(args.cores, time_sb3, spec)
-        timings = {"sb3": Timing(result["steps"], result["wall"], 0.0)}
-        members = {"jax": [jax_spec]}
-        sizes = {"sb3": 1, "jax": 1}  # the member count of each row, whose ceiling it is set against
-        if is_jax_env(env_id):  # a host-stepped task's group would run its members one after another
-            group = roofline.group_specs(env_id, len(suite.schedules) * args.group_seeds, overrides)
-            members[f"jax group of {len(group)}"] = group
-            sizes[f"jax group of {len(group)}"] = len(group)
-        for name, specs in members.items():
-            result = measure(args.cores, time_jax, specs)
-            timings[name] = Timing(result["steps"], result["wall"], result["compile"])
-        if args.peers and env_id in peers.PEER_ENVS:
-            group_size = len(members[f"jax group of {len(group)}"]) if is_jax_env(env_id) else 0
-            for result in peers.rows_for(env_id, spec, group_size, args.cores):
-                name = peers.row_name(result)
-                sizes[name] = result["members"]
-                if "error" in result:
-                    unavailable.append((env_id, name, result["error"]))
-                    continue
-                # rejax compiles ahead of time (seconds exclude it), sbx inside learn (JAX's events)
-                wall = result["seconds"] + (result["compile"] if result["peer"] == "rejax" else 0.0)
-                timings[name] = Timing(result["steps"], wall, result["compile"])
-                peer_versions[name] = result.get("versions", {})
-        ceilings: dict[int, float] = {}
-        if is_jax_env(env_id):
-            for size in sorted(set(sizes.values())):
-                specs = members["jax"] if size == 1 else members[f"jax group of {size}"]
-                ceiling = measure(args.cores, roofline.measure_ceiling, specs, args.ceiling_repeats)
-                ceilings[size] = ceiling["ceiling"]
-                ceiling_rows.append(ceiling)
-                print(f"{env_id} ceiling x{size}: {ceiling['ceiling']:,.0f} steps/s", flush=True)
-        if not is_jax_env(env_id):
-            parts = measure(args.cores, time_host_parts, jax_spec)
-            per_rollout = (timings["jax"].first - timings["jax"].compile) / rollouts
-            policy = parts["policy_step"] * spec.n_steps
-            host_rows.append(
-                (
-                    env_id,
-                    f"{parts['physics']:.2f}",
-                    f"{parts['update']:.2f}",
-                    f"{policy:.2f}",
-                    f"{parts['physics'] + parts['update']:.2f}",
-                    f"{per_rollout:.2f}",
-                    f"{(parts['physics'] + parts['update']) / per_rollout:.2f}",
-                    f"{(parts['physics'] + parts['update'] + policy) / per_rollout:.2f}",
-                    f"{timings['sb3'].first / rollouts:.2f}",
-                )
-            )
-        for name, timing in timings.items():
-            print(f"{env_id} {name}: {timing}", flush=True)
-            ceiling = ceilings.get(sizes[name])
+    goals: list[str] = []
+    for env_id, rounds in by_task.items():
+        spec = suite.spec(env_id, "constant", 0, {"total_timesteps": budgets[env_id]})
+        n_rollouts = -(-spec.total_timesteps // (spec.n_steps * spec.n_envs))
+        for name in rounds[0].kinds:
+            timings = [task.timings[name] for task in rounds if name in task.timings]
+            if not timings:
+                rows.append((env_id, name, "-", "-", "-", "unavailable", "-", "-", "-", "-"))
+                continue
+            ratios = row_ratios(rounds, name)
+            ceilings = [
+                task.ceilings[task.sizes[name]]["ceiling"] for task in rounds if task.sizes[name] in task.ceilings
+            ]
             rows.append(
                 (
                     env_id,
                     name,
-                    f"{timing.steps:,}",
-                    f"{timing.first:.1f}",
-                    f"{timing.compile:.1f}" if name != "sb3" else "-",
-                    f"{timing.rate:,.0f}",
-                    f"{timing.rate / timings['sb3'].rate:.2f}",
-                    "-" if ceiling is None else f"{ceiling:,.0f}",
-                    "-" if ceiling is None else f"{100 * timing.rate / ceiling:.0f}%",
+                    f"{timings[0].steps:,}",
+                    spread([t.first for t in timings], ".1f"),
+                    spread([t.compile for t in timings], ".1f") if name != "sb3" else "-",
+                    spread([t.rate for t in timings], ",.0f"),
+                    spread(ratios["sb3"], ".2f"),
+                    spread(ratios["rejax"], ".2f") if ratios["rejax"] else "-",
+                    spread(ceilings, ",.0f") if ceilings else "-",
+                    spread([100 * r for r in ratios["ceiling"]], ".0f", "%") if ratios["ceiling"] else "-",
                 )
             )
-
-        for task, name, why in unavailable:
-            if task == env_id:
-                rows.append((env_id, name, "-", "-", "-", "unavailable", "-", "-", "-"))
+        if rounds[0].host_parts is not None:
+            per_rollout = [(task.timings["jax"].first - task.timings["jax"].compile) / n_rollouts for task in rounds]
+            physics = [task.host_parts["physics"] for task in rounds]
+            update = [task.host_parts["update"] for task in rounds]
+            policy = [task.host_parts["policy_step"] * spec.n_steps for task in rounds]
+            both = [p + u for p, u in zip(physics, update)]
+            host_rows.append(
+                (
+                    env_id,
+                    spread(physics, ".2f"),
+                    spread(update, ".2f"),
+                    spread(policy, ".2f"),
+                    spread(both, ".2f"),
+                    spread(per_rollout, ".2f"),
+                    spread([b / r for b, r in zip(both, per_rollout)], ".2f"),
+                    spread([(b + p) / r for b, p, r in zip(both, policy, per_rollout)], ".2f"),
+                    spread([task.timings["sb3"].first / n_rollouts for task in rounds], ".2f"),
+                )
+            )
+        goals += goal_lines(env_id, rounds)
 
     header = (
         "task",
@@ -321,14 +435,28 @@ def main() -> None:
         "compile s",
         "steps/s",
         "x sb3",
+        "x rejax (same members)",
         "ceiling steps/s",
         "% of ceiling",
     )
-    markdown = "# Engine speed: env steps per second\n\n" + markdown_table(header, rows)
-    if ceiling_rows:
-        markdown += "\n\nThe ceilings (benchmarks/roofline.py, each alone in a fresh process):\n\n" + roofline.table(
-            ceiling_rows
+    rounds_note = "" if args.rounds == 1 else (
+        f"Each cell is the median of {args.rounds} rounds, with their range in brackets; a ratio is taken within "
+        "each round, then its median over rounds.\n\n"
+    )
+    markdown = "# Engine speed: env steps per second\n\n" + rounds_note + markdown_table(header, rows)
+    if goals:
+        markdown += (
+            f"\n\nIssue 10's goals, round by round (met or not met only when a one-sided sign test over the rounds "
+            f"says so at p <= {SIGN_TEST_LEVEL}: with 5 rounds, all 5 or none):\n\n" + "\n".join(goals)
         )
+    for index in range(args.rounds):
+        ceiling_rows = [c for rounds in by_task.values() for c in rounds[index].ceilings.values()]
+        if ceiling_rows:
+            order = "before" if index % 2 == 1 else "after"
+            markdown += (
+                f"\n\nThe ceilings of round {index + 1}, measured {order} its rows (benchmarks/roofline.py, each "
+                "alone in a fresh process):\n\n" + roofline.table(ceiling_rows)
+            )
     if host_rows:
         host_header = (
             "task",
@@ -344,14 +472,22 @@ def main() -> None:
         markdown += "\n\nOne rollout of a host-stepped task, its parts alone (seconds):\n\n" + markdown_table(
             host_header, host_rows
         )
+    peer_versions = {
+        name: versions
+        for rounds in by_task.values()
+        for task in rounds
+        for name, versions in task.peer_versions.items()
+    }
     if peer_versions:
         markdown += "\n\nPeers' versions (each in its own venv, benchmarks/peers.py):\n\n" + "\n".join(
             f"- {name}: " + ", ".join(f"{k} {v}" for k, v in versions.items())
             for name, versions in peer_versions.items()
         )
+    unavailable = {(env_id, name): why for env_id, rounds in by_task.items() for task in rounds
+                   for name, why in task.unavailable.items()}  # fmt: skip
     if unavailable:
-        markdown += "\n\nPeers not measured, and why:\n\n" + "\n".join(
-            f"- {task}, {name}: {why}" for task, name, why in unavailable
+        markdown += "\n\nPeers not measured (in some round or all), and why:\n\n" + "\n".join(
+            f"- {task}, {name}: {why}" for (task, name), why in unavailable.items()
         )
     cores = "all cores" if args.cores is None else f"{args.cores} core(s)"
     markdown += (
