@@ -30,6 +30,14 @@ stepped with random actions; (b) the update: the jax engine's jitted ``ppo.make_
 rollout's worth of data; and the jitted policy step the host path calls once per vector step. The run's
 seconds per rollout are set against their sum.
 
+``--rounds N`` measures all of it N times, task after task within each round, with each task's
+ceilings after its rows in odd rounds and before them in even ones. Every ratio (x sb3, x rejax, % of
+ceiling) is taken within a round, between measurements made minutes apart, and the table gives the
+median over rounds with the range. Issue 10's goals (at least 85% of the ceiling; at least 1.1x rejax
+at the same member count) are then read round by round as a one-sided sign test (``goal_verdict``):
+met when every one of 5 rounds reaches the goal (p = 1/32), not met when none does, otherwise not
+decided. This machine's speed moves by tens of percent within minutes, so one round decides nothing.
+
 With ``--peers`` (CartPole-v1 and Acrobot-v1 only) the same run also measures sbx (one run) and
 rejax 0.1.3 (one run and a vmapped group of as many seeds as the jax group has members) on the same
 spec, each in its own venv made by ``benchmarks/peers.py`` (its docstring: the pins, how each spec
@@ -42,6 +50,10 @@ makes them ahead).
     .venv/bin/python benchmarks/engine_speed.py --envs CartPole-v1 --timesteps CartPole-v1=200000
     .venv/bin/python benchmarks/engine_speed.py --timesteps CartPole-v1=2048 Acrobot-v1=4096 Pendulum-v0=2048 \\
         HopperBulletEnv-v0=2048 --group-seeds 2 --out /tmp/speed.md     # a smoke test
+    .venv/bin/python benchmarks/engine_speed.py --envs CartPole-v1 Acrobot-v1 Pendulum-v0 --cores 1 \
+        --timesteps Pendulum-v0=163840 --peers --rounds 5      # issue 10's one-core goals: about 100 minutes
+    .venv/bin/python benchmarks/engine_speed.py --envs Acrobot-v1 --cores 1 --timesteps Acrobot-v1=1000000 \
+        --peers --group-seeds 0 --skip sb3 sbx --rounds 5      # single runs at the paper's budget, with rejax
 """
 
 from __future__ import annotations
@@ -268,10 +280,11 @@ def measure_task(env_id: str, suite: Any, steps: int, args: argparse.Namespace, 
     spec = suite.spec(env_id, "constant", 0, overrides)
     jax_spec = suite.spec(env_id, "constant", 0, overrides, engine="jax")
     members = {"jax": [jax_spec]}
-    if is_jax_env(env_id):  # a host-stepped task's group would run its members one after another
+    # a host-stepped task's group would run its members one after another: not measured
+    if is_jax_env(env_id) and args.group_seeds > 0:
         group = roofline.group_specs(env_id, len(suite.schedules) * args.group_seeds, overrides)
         members[f"jax group of {len(group)}"] = group
-    task = TaskRound({}, {"sb3": "sb3"}, {"sb3": 1}, {}, None, {}, {})
+    task = TaskRound({}, {}, {}, {}, None, {}, {})
 
     def measure_ceilings() -> None:
         for specs in members.values() if is_jax_env(env_id) else ():
@@ -281,15 +294,17 @@ def measure_task(env_id: str, suite: Any, steps: int, args: argparse.Namespace, 
 
     if ceilings_first:
         measure_ceilings()
-    result = measure(args.cores, time_sb3, spec)
-    task.timings["sb3"] = Timing(result["steps"], result["wall"], 0.0)
+    if "sb3" not in args.skip:
+        result = measure(args.cores, time_sb3, spec)
+        task.timings["sb3"] = Timing(result["steps"], result["wall"], 0.0)
+        task.kinds["sb3"], task.sizes["sb3"] = "sb3", 1
     for name, specs in members.items():
         result = measure(args.cores, time_jax, specs)
         task.timings[name], task.kinds[name], task.sizes[name] = (
             Timing(result["steps"], result["wall"], result["compile"]), "jax", len(specs))
     if args.peers and env_id in peers.PEER_ENVS:
-        group_size = len(members[f"jax group of {len(group)}"]) if is_jax_env(env_id) else 0
-        for result in peers.rows_for(env_id, spec, group_size, args.cores):
+        group_size = len(group) if is_jax_env(env_id) and args.group_seeds > 0 else 0
+        for result in peers.rows_for(env_id, spec, group_size, args.cores, skip=args.skip):
             name = peers.row_name(result)
             task.kinds[name], task.sizes[name] = result["peer"], result["members"]
             if "error" in result:
@@ -334,7 +349,7 @@ def goal_lines(env_id: str, rounds: list[TaskRound]) -> list[str]:
         if kind != "jax":
             continue
         ratios = row_ratios(rounds, name)
-        for key, goal, unit in (("ceiling", CEILING_GOAL, "of its ceiling"), ("rejax", REJAX_GOAL, "x rejax")):
+        for key, goal, unit in (("ceiling", CEILING_GOAL, "of its ceiling"), ("rejax", REJAX_GOAL, "rejax")):
             values = ratios[key]
             if values:
                 shown = ", ".join(f"{100 * v:.0f}%" if key == "ceiling" else f"{v:.2f}" for v in values)
@@ -347,36 +362,10 @@ def goal_lines(env_id: str, rounds: list[TaskRound]) -> list[str]:
     return lines
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--envs", nargs="+", default=list(DEFAULT_ENVS), help="tasks of the paper suite")
-    parser.add_argument("--timesteps", nargs="+", default=[], metavar="ENV=STEPS",
-                        help=f"budget per run, per task (defaults: {DEFAULT_TIMESTEPS})")  # fmt: skip
-    parser.add_argument("--group-seeds", type=int, default=10, help="seeds per schedule in the jax group")
-    parser.add_argument("--cores", type=int, default=None, help="pin each measurement to this many cores")
-    parser.add_argument("--ceiling-repeats", type=int, default=roofline.DEFAULT_REPEATS,
-                        help="timed calls of each program of the ceiling (benchmarks/roofline.py)")  # fmt: skip
-    parser.add_argument("--rounds", type=int, default=1,
-                        help="measure every task's rows and ceilings this many times, rows first then ceilings "
-                             "first by turns; ratios are taken within a round")  # fmt: skip
-    parser.add_argument("--peers", action="store_true",
-                        help=f"also sbx and rejax on {', '.join(peers.PEER_ENVS)} (own venvs; network)")  # fmt: skip
-    parser.add_argument("--out", type=Path, default=Path("runs/engine-speed.md"), help="the Markdown table")
-    args = parser.parse_args()
-    if args.rounds < 1:
-        parser.error(f"--rounds must be at least 1, got {args.rounds}")
-    budgets = dict(DEFAULT_TIMESTEPS)
-    for pair in args.timesteps:
-        env_id, _, steps = pair.partition("=")
-        budgets[env_id] = int(steps)
-
-    suite = load_suite("paper")
-    by_task: dict[str, list[TaskRound]] = {env_id: [] for env_id in args.envs}
-    for index in range(args.rounds):
-        for env_id in args.envs:
-            print(f"round {index + 1} of {args.rounds}: {env_id}", flush=True)
-            by_task[env_id].append(measure_task(env_id, suite, budgets[env_id], args, ceilings_first=index % 2 == 1))
-
+def report(by_task: dict[str, list[TaskRound]], suite: Any, budgets: dict[str, int], args: argparse.Namespace) -> str:
+    """The Markdown of the rounds measured so far (every task has as many)."""
+    done = len(next(iter(by_task.values())))
+    rounds_of = "" if done == args.rounds else f" ({done} of {args.rounds} rounds so far)"
     rows: list[tuple[str, ...]] = []
     host_rows: list[tuple[str, ...]] = []
     goals: list[str] = []
@@ -400,7 +389,7 @@ def main() -> None:
                     spread([t.first for t in timings], ".1f"),
                     spread([t.compile for t in timings], ".1f") if name != "sb3" else "-",
                     spread([t.rate for t in timings], ",.0f"),
-                    spread(ratios["sb3"], ".2f"),
+                    spread(ratios["sb3"], ".2f") if ratios["sb3"] else "-",
                     spread(ratios["rejax"], ".2f") if ratios["rejax"] else "-",
                     spread(ceilings, ",.0f") if ceilings else "-",
                     spread([100 * r for r in ratios["ceiling"]], ".0f", "%") if ratios["ceiling"] else "-",
@@ -422,7 +411,9 @@ def main() -> None:
                     spread(per_rollout, ".2f"),
                     spread([b / r for b, r in zip(both, per_rollout)], ".2f"),
                     spread([(b + p) / r for b, p, r in zip(both, policy, per_rollout)], ".2f"),
-                    spread([task.timings["sb3"].first / n_rollouts for task in rounds], ".2f"),
+                    spread([task.timings["sb3"].first / n_rollouts for task in rounds], ".2f")
+                    if "sb3" in rounds[0].timings
+                    else "-",
                 )
             )
         goals += goal_lines(env_id, rounds)
@@ -439,17 +430,17 @@ def main() -> None:
         "ceiling steps/s",
         "% of ceiling",
     )
-    rounds_note = "" if args.rounds == 1 else (
-        f"Each cell is the median of {args.rounds} rounds, with their range in brackets; a ratio is taken within "
+    rounds_note = "" if done == 1 else (
+        f"Each cell is the median of {done} rounds, with their range in brackets; a ratio is taken within "
         "each round, then its median over rounds.\n\n"
     )
-    markdown = "# Engine speed: env steps per second\n\n" + rounds_note + markdown_table(header, rows)
+    markdown = f"# Engine speed: env steps per second{rounds_of}\n\n" + rounds_note + markdown_table(header, rows)
     if goals:
         markdown += (
             f"\n\nIssue 10's goals, round by round (met or not met only when a one-sided sign test over the rounds "
             f"says so at p <= {SIGN_TEST_LEVEL}: with 5 rounds, all 5 or none):\n\n" + "\n".join(goals)
         )
-    for index in range(args.rounds):
+    for index in range(done):
         ceiling_rows = [c for rounds in by_task.values() for c in rounds[index].ceilings.values()]
         if ceiling_rows:
             order = "before" if index % 2 == 1 else "after"
@@ -495,9 +486,45 @@ def main() -> None:
         f"seconds in the call; each measurement alone in a fresh process on {cores}, its imports "
         f"(torch's first optimizer included) before its clock. Machine: {roofline.describe_machine()}.\n"
     )
+    return markdown
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--envs", nargs="+", default=list(DEFAULT_ENVS), help="tasks of the paper suite")
+    parser.add_argument("--timesteps", nargs="+", default=[], metavar="ENV=STEPS",
+                        help=f"budget per run, per task (defaults: {DEFAULT_TIMESTEPS})")  # fmt: skip
+    parser.add_argument("--group-seeds", type=int, default=10,
+                        help="seeds per schedule in the jax group and rejax's (0: no groups)")  # fmt: skip
+    parser.add_argument("--skip", nargs="+", default=[], choices=("sb3", "sbx", "rejax"),
+                        help="rows not to measure (a long budget's single runs without the slow engines)")  # fmt: skip
+    parser.add_argument("--cores", type=int, default=None, help="pin each measurement to this many cores")
+    parser.add_argument("--ceiling-repeats", type=int, default=roofline.DEFAULT_REPEATS,
+                        help="timed calls of each program of the ceiling (benchmarks/roofline.py)")  # fmt: skip
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="measure every task's rows and ceilings this many times, rows first then ceilings "
+                             "first by turns; ratios are taken within a round")  # fmt: skip
+    parser.add_argument("--peers", action="store_true",
+                        help=f"also sbx and rejax on {', '.join(peers.PEER_ENVS)} (own venvs; network)")  # fmt: skip
+    parser.add_argument("--out", type=Path, default=Path("runs/engine-speed.md"), help="the Markdown table")
+    args = parser.parse_args()
+    if args.rounds < 1 or args.group_seeds < 0:
+        parser.error(f"--rounds must be at least 1 and --group-seeds at least 0, got {args.rounds}, {args.group_seeds}")
+    budgets = dict(DEFAULT_TIMESTEPS)
+    for pair in args.timesteps:
+        env_id, _, steps = pair.partition("=")
+        budgets[env_id] = int(steps)
+
+    suite = load_suite("paper")
+    by_task: dict[str, list[TaskRound]] = {env_id: [] for env_id in args.envs}
+    for index in range(args.rounds):
+        for env_id in args.envs:
+            print(f"round {index + 1} of {args.rounds}: {env_id}", flush=True)
+            by_task[env_id].append(measure_task(env_id, suite, budgets[env_id], args, ceilings_first=index % 2 == 1))
+        markdown = report(by_task, suite, budgets, args)  # written after every round: a stopped run keeps them
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(markdown)
     print("\n" + markdown)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(markdown)
     print(f"written: {args.out}")
 
 

@@ -68,6 +68,7 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -366,10 +367,19 @@ def child_main(peer: str, members: int, cores: int | None) -> None:
 # --- alone: a table of the peers ---------------------------------------------------------------
 
 
-def rows_for(env_id: str, spec: Any, group_size: int, cores: int | None, log: Any = sys.stderr) -> list[dict[str, Any]]:
+def rows_for(
+    env_id: str,
+    spec: Any,
+    group_size: int,
+    cores: int | None,
+    log: Any = sys.stderr,
+    skip: Sequence[str] = (),
+) -> list[dict[str, Any]]:
     """The peers' measurements of one task: sbx and rejax single runs, rejax's group of
-    ``group_size`` seeds (0: none). A peer that fails gives a row with its ``error``."""
+    ``group_size`` seeds (0: none), but none of the peers named in ``skip``. A peer that fails gives a
+    row with its ``error``."""
     plan = [("sbx", 1), ("rejax", 1)] + ([("rejax", group_size)] if group_size > 1 else [])
+    plan = [(peer, members) for peer, members in plan if peer not in skip]
     rows = []
     for peer, members in plan:
         try:
