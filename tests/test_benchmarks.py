@@ -7,6 +7,7 @@ can differ by 2x either way.
 
 from __future__ import annotations
 
+import importlib
 import io
 import json
 import math
@@ -151,13 +152,17 @@ def test_bullet_speed_smoke() -> None:
     assert float(share.rstrip("%")) == pytest.approx(100 * float(physics) / float(ours), abs=1)
 
 
-def _peers_module():
+def _benchmark_module(name: str):
+    """``benchmarks/<name>.py`` imported (the benchmarks import each other by their file names)."""
     sys.path.insert(0, str(BENCHMARKS))
     try:
-        import peers
+        return importlib.import_module(name)
     finally:
         sys.path.remove(str(BENCHMARKS))
-    return peers
+
+
+def _peers_module():
+    return _benchmark_module("peers")
 
 
 def test_peer_spec_is_the_paper_spec() -> None:
@@ -200,12 +205,7 @@ def test_a_peer_that_cannot_be_installed_is_a_row_that_says_why(monkeypatch: pyt
 
 
 def _engine_speed_module():
-    sys.path.insert(0, str(BENCHMARKS))
-    try:
-        import engine_speed
-    finally:
-        sys.path.remove(str(BENCHMARKS))
-    return engine_speed
+    return _benchmark_module("engine_speed")
 
 
 @pytest.mark.parametrize(
