@@ -279,11 +279,10 @@ def measure_task(env_id: str, suite: Any, steps: int, args: argparse.Namespace, 
     overrides = {"total_timesteps": steps, "eval_freq": 0}
     spec = suite.spec(env_id, "constant", 0, overrides)
     jax_spec = suite.spec(env_id, "constant", 0, overrides, engine="jax")
-    members = {"jax": [jax_spec]}
     # a host-stepped task's group would run its members one after another: not measured
-    if is_jax_env(env_id) and args.group_seeds > 0:
-        group = roofline.group_specs(env_id, len(suite.schedules) * args.group_seeds, overrides)
-        members[f"jax group of {len(group)}"] = group
+    with_group = is_jax_env(env_id) and args.group_seeds > 0
+    group = roofline.group_specs(env_id, len(suite.schedules) * args.group_seeds, overrides) if with_group else []
+    members = {"jax": [jax_spec], **({f"jax group of {len(group)}": group} if group else {})}
     task = TaskRound({}, {}, {}, {}, None, {}, {})
 
     def measure_ceilings() -> None:
@@ -303,8 +302,7 @@ def measure_task(env_id: str, suite: Any, steps: int, args: argparse.Namespace, 
         task.timings[name], task.kinds[name], task.sizes[name] = (
             Timing(result["steps"], result["wall"], result["compile"]), "jax", len(specs))
     if args.peers and env_id in peers.PEER_ENVS:
-        group_size = len(group) if is_jax_env(env_id) and args.group_seeds > 0 else 0
-        for result in peers.rows_for(env_id, spec, group_size, args.cores, skip=args.skip):
+        for result in peers.rows_for(env_id, spec, len(group), args.cores, skip=args.skip):
             name = peers.row_name(result)
             task.kinds[name], task.sizes[name] = result["peer"], result["members"]
             if "error" in result:

@@ -2,10 +2,10 @@
 
 ``benchmarks/roofline.py`` times a program after one untimed call ("the first call allocates"), and a
 single engine run pays its first call in full. On a short run (Acrobot-v1 at 98,304 steps is 24
-updates, one or two calls) the difference is a share of the run. This builds the engine's call as
-``roofline.measure_ceiling`` does (``jit(vmap(Program.chunk))`` of K updates, ``jax.device_get`` of its
-outputs), compiled ahead of time, and times its first ``--calls`` calls one by one, each from the same
-starting state, so every call does the same work.
+updates, one or two calls) the difference is a share of the run. This builds the engine's call from
+the inputs ``roofline.measure_ceiling`` uses (``roofline.engine_inputs``): ``jit(vmap(Program.chunk))``
+of K updates, compiled ahead of time, with ``jax.device_get`` of its outputs; and times its first
+``--calls`` calls one by one, each from the same starting state, so every call does the same work.
 
     .venv/bin/python benchmarks/first_call.py --env Acrobot-v1 --timesteps 98304 --cores 1
 """
@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import roofline  # noqa: E402  (benchmarks/roofline.py: pin_cores, group_specs)
+import roofline  # noqa: E402  (benchmarks/roofline.py: pin_cores, group_specs, engine_inputs)
 
 
 def main() -> None:
@@ -31,29 +31,13 @@ def main() -> None:
     args = parser.parse_args()
     roofline.pin_cores(args.cores)  # before the imports below start JAX's backend
     import jax
-    import jax.numpy as jnp
-
-    from clipdecay.engines.jax import ppo
-    from clipdecay.engines.jax.adapters import config_from_spec, eval_key, member_of
-    from clipdecay.engines.jax.driver import default_updates_per_call, update_plans
-    from clipdecay.engines.jax.envs import make_jax_env
 
     specs = roofline.group_specs(args.env, args.members, {"total_timesteps": args.timesteps, "eval_freq": 0})
-    spec = specs[0]
-    env = make_jax_env(spec.env_id)
-    action_dim = env.n_actions if env.discrete else len(env.action_low)
-    config = config_from_spec(spec, env.observation_size, env.discrete, action_dim, env.action_low, env.action_high)
-    stack = lambda items: jax.tree.map(lambda *xs: jnp.stack(xs), *items)  # noqa: E731
-    members = stack([member_of(s) for s in specs])
-    n_updates = config.n_updates(spec.total_timesteps)
-    k = default_updates_per_call(config, len(specs), n_updates)
-    program = ppo.make_train(config, env, spec.eval_episodes)
-    init = jax.jit(program.init)
-    runners = stack([init(member_of(s)) for s in specs])
-    eval_keys = jnp.stack([eval_key(s) for s in specs])
-    plans = update_plans(0, k, k, config.n_steps, 0, 0)
+    inputs = roofline.engine_inputs(specs)
+    runners, members, eval_keys, plans, k = inputs.runners, inputs.members, inputs.eval_keys, inputs.plans, inputs.k
+    n_updates = inputs.config.n_updates(specs[0].total_timesteps)
     started = time.perf_counter()
-    chunk = jax.jit(jax.vmap(program.chunk, in_axes=(0, 0, 0, None)))
+    chunk = jax.jit(jax.vmap(inputs.program.chunk, in_axes=(0, 0, 0, None)))
     chunk = chunk.lower(runners, members, eval_keys, plans).compile()
     compile_s = time.perf_counter() - started
     jax.block_until_ready(runners)

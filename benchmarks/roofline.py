@@ -55,7 +55,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 DEFAULT_ENVS = ("CartPole-v1", "Acrobot-v1", "Pendulum-v0")
 DEFAULT_MEMBERS = (1, 30)
@@ -131,6 +131,58 @@ def _timed(call: Any, repeats: int) -> list[float]:
     return times
 
 
+class EngineInputs(NamedTuple):
+    """What the engine's compiled call of a group is built from (``engine_inputs``)."""
+
+    env: Any  # the task's JAX environment
+    config: Any  # ppo.Config of the group's spec
+    members: Any  # the members' schedules and budgets, stacked
+    k: int  # updates per compiled call (driver.default_updates_per_call)
+    program: Any  # ppo.make_train's Program
+    runners: Any  # each member's initial state, stacked
+    eval_keys: Any
+    plans: Any  # update_plans of one call of K updates, evaluation off
+
+
+def engine_inputs(specs: list[Any]) -> EngineInputs:
+    """The engine's inputs for the group ``specs``, as its driver makes them: each member's initial
+    state from ``jit(Program.init)`` of that member alone (a vmapped init can deadlock jaxlib 0.10's
+    batched QR: docs/jax_engine.md, "The hang")."""
+    import jax
+    import jax.numpy as jnp
+
+    from clipdecay.engines.jax import ppo
+    from clipdecay.engines.jax.adapters import config_from_spec, eval_key, member_of
+    from clipdecay.engines.jax.driver import default_updates_per_call, update_plans
+    from clipdecay.engines.jax.envs import make_jax_env
+
+    spec = specs[0]
+    env = make_jax_env(spec.env_id)
+    action_dim = env.n_actions if env.discrete else len(env.action_low)
+    config = config_from_spec(spec, env.observation_size, env.discrete, action_dim, env.action_low, env.action_high)
+    k = default_updates_per_call(config, len(specs), config.n_updates(spec.total_timesteps))
+    program = ppo.make_train(config, env, spec.eval_episodes)
+    init = jax.jit(program.init)
+    return EngineInputs(
+        env=env,
+        config=config,
+        members=stack([member_of(s) for s in specs]),
+        k=k,
+        program=program,
+        runners=stack([init(member_of(s)) for s in specs]),
+        eval_keys=jnp.stack([eval_key(s) for s in specs]),
+        plans=update_plans(0, k, k, config.n_steps, 0, 0),
+    )
+
+
+def stack(items: list[Any]) -> Any:
+    """Pytrees stacked leaf by leaf along a new leading (member) axis."""
+    import jax
+    import jax.numpy as jnp
+
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *items)
+
+
 def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[str, Any]:
     """Update alone, rollout alone and the engine's whole compiled call for the group ``specs``
     (members of one task that differ in seed and schedule only); seconds are medians per call.
@@ -146,17 +198,12 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
     import numpy as np
 
     from clipdecay.engines.jax import ppo
-    from clipdecay.engines.jax.adapters import config_from_spec, eval_key, member_of
-    from clipdecay.engines.jax.driver import update_plans, default_updates_per_call
-    from clipdecay.engines.jax.envs import make_jax_env
+    from clipdecay.engines.jax.adapters import member_of
 
     spec = specs[0]
     n = len(specs)
-    env = make_jax_env(spec.env_id)
-    action_dim = env.n_actions if env.discrete else len(env.action_low)
-    config = config_from_spec(spec, env.observation_size, env.discrete, action_dim, env.action_low, env.action_high)
-    stack = lambda items: jax.tree.map(lambda *xs: jnp.stack(xs), *items)  # noqa: E731
-    members = stack([member_of(s) for s in specs])
+    inputs = engine_inputs(specs)
+    env, config, members, k, runners = inputs.env, inputs.config, inputs.members, inputs.k, inputs.runners
     compile_s: dict[str, float] = {}
 
     def compiled(name: str, function: Any, *args: Any, in_axes: Any = 0) -> Any:
@@ -185,7 +232,6 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
     learners = stack([ppo.init_learner(config, jax.random.PRNGKey(s.seed), member_of(s).clip_range) for s in specs])
     num_timesteps = jnp.full(n, config.rollout_size, jnp.int32)
     keys = jax.random.split(jax.random.PRNGKey(1), n)
-    k = default_updates_per_call(config, n, config.n_updates(spec.total_timesteps))
     learn = ppo.make_learn(config)
 
     def learn_k(learner: Any, buffer: Any, timesteps: Any, member: Any, key: Any) -> Any:
@@ -205,9 +251,6 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
     update_times = [seconds / k for seconds in _timed(call_learn, repeats)]
 
     # --- the rollout alone: the engine's own rollout function -----------------------------------
-    program = ppo.make_train(config, env, spec.eval_episodes)
-    init = jax.jit(program.init)
-    runners = stack([init(member_of(s)) for s in specs])  # one member at a time, as the engine does
     noise_keys, rollout_keys = (jax.random.split(jax.random.PRNGKey(seed), n) for seed in (2, 3))
     collect = ppo.make_rollout(config, env)
 
@@ -229,9 +272,8 @@ def measure_ceiling(specs: list[Any], repeats: int = DEFAULT_REPEATS) -> dict[st
     rollout_times = [seconds / k for seconds in _timed(call_rollout, repeats)]
 
     # --- the engine's compiled call as its driver makes it (with the copy of its outputs) ----------
-    plans = update_plans(0, k, k, config.n_steps, 0, 0)
-    eval_keys = jnp.stack([eval_key(s) for s in specs])
-    engine_chunk = compiled("call", program.chunk, runners, members, eval_keys, plans, in_axes=(0, 0, 0, None))
+    eval_keys, plans = inputs.eval_keys, inputs.plans
+    engine_chunk = compiled("call", inputs.program.chunk, runners, members, eval_keys, plans, in_axes=(0, 0, 0, None))
     state["runner"] = runners
 
     def call_engine() -> None:
