@@ -1,5 +1,5 @@
-"""The run directory's files: gzipped CSVs of a finished run read as the plain ones do; a done run's
-episodes summarized per update (episodes_by_update.csv) on hand-computed rows."""
+"""rundir.compact: gzipped CSVs of a finished run read as the plain ones do; a done run's episodes
+summarized per update (episodes_by_update.csv) on hand-computed rows."""
 
 import gzip
 
@@ -53,11 +53,6 @@ def test_compression_is_reproducible_and_refuses_a_running_run(tmp_path) -> None
     assert (running / rundir.UPDATES_FILE).exists()
 
 
-def test_a_missing_csv_is_named() -> None:
-    with pytest.raises(FileNotFoundError, match="monitor.csv"):
-        rundir.read_monitor("/nonexistent/run")
-    assert rundir.read_evaluations("/nonexistent/run") is None
-
 
 def test_the_report_loader_counts_a_compressed_run(tmp_path) -> None:
     from clipdecay.analysis import load_runs
@@ -90,74 +85,6 @@ def test_clipdecay_compress_packs_finished_runs_only(tmp_path, capsys) -> None:
 
 # --- writing a run: rundir.start and its RunWriter, the one writer of every engine ------------------
 
-SPEC = {"env_id": "CartPole-v1", "seed": 0}
-
-
-def update_row(update: int, timestep: int) -> dict:
-    return {"update": update, "timestep": timestep, **dict.fromkeys(rundir.UPDATE_METRICS, 0.5), "fps": 100}
-
-
-def test_a_written_run_reads_back_and_sb3_reads_its_monitor(tmp_path) -> None:
-    from stable_baselines3.common.monitor import load_results
-
-    (tmp_path / "run").mkdir()
-    rundir.write_result(tmp_path / "run", {"status": "failed"})  # stale: start removes it
-    writer = rundir.start(tmp_path / "run", SPEC, {"python": "3"}, evaluations=True)
-    assert rundir.read_result(writer.run_dir) is None and rundir.read_spec(writer.run_dir) == SPEC
-    writer.write_episode(9.0, 9, 72, 0)
-    writer.write_episode(12.0, 12, 96, 1)
-    writer.write_update(update_row(1, 128))
-    writer.write_evaluation(128, [500.0, 499.0], [500, 499])
-    saved = []
-    writer.write_done(128, saved.append)
-    assert saved == [writer.run_dir] and writer.finished
-    result = rundir.read_result(writer.run_dir)
-    assert result["status"] == "done" and result["total_timesteps"] == 128
-    assert (result["episodes"], result["mean_all"], result["last100"]) == (2, 10.5, 10.5)
-    assert list(rundir.read_updates(writer.run_dir).columns) == list(rundir.UPDATE_COLUMNS)
-    assert rundir.read_evaluations(writer.run_dir)["return"].tolist() == [500.0, 499.0]
-    assert load_results(str(writer.run_dir))["r"].tolist() == [9.0, 12.0]
-
-
-def test_an_update_row_must_have_exactly_the_schema(tmp_path) -> None:
-    writer = rundir.start(tmp_path / "run", SPEC, {})
-    row = update_row(1, 128)
-    del row["clip_fraction"]
-    with pytest.raises(ValueError, match=r"missing \['clip_fraction'\], unknown \[\]"):
-        writer.write_update({**row})
-    with pytest.raises(ValueError, match=r"unknown \['loss'\]"):
-        writer.write_update({**update_row(1, 128), "loss": 0.1})
-
-
-def test_a_run_with_a_return_that_is_not_finite_is_not_done(tmp_path) -> None:
-    writer = rundir.start(tmp_path / "run", SPEC, {})
-    writer.write_episode(float("nan"), 9, 72, 0)
-    writer.write_update(update_row(1, 128))
-    with pytest.raises(FloatingPointError, match="1 episode return"):
-        writer.write_done(128)
-    assert rundir.read_result(writer.run_dir) is None  # the caller records the failure
-    writer.write_failed(FloatingPointError("1 episode return(s) are not finite"))
-    result = rundir.read_result(writer.run_dir)
-    assert result["status"] == "failed" and result["total_timesteps"] == 128  # the last update's
-    assert result["error"].startswith("FloatingPointError: 1 episode return(s) are not finite")
-
-
-def test_the_one_failed_record(tmp_path) -> None:
-    try:
-        raise RuntimeError("boom")
-    except RuntimeError as err:
-        rundir.write_failed(tmp_path, err, wall_seconds=1.5)
-    result = rundir.read_result(tmp_path)
-    assert set(result) == {"status", "error", "wall_seconds", "total_timesteps"}
-    assert result["error"].startswith("RuntimeError: boom\nTraceback") and result["total_timesteps"] == 0
-    rundir.write_failed(tmp_path, "WorkerDied: the worker process ended (killed by signal SIGKILL)")
-    assert rundir.read_result(tmp_path)["error"] == "WorkerDied: the worker process ended (killed by signal SIGKILL)"
-    assert rundir.read_result(tmp_path)["wall_seconds"] is None
-
-
-# --- episodes_by_update.csv: a done run's episodes summarized per update ----------------------------
-
-# 5 episodes (return, end step, env) and 4 updates at steps 30, 100, 200, 300: none has ended by
 # the first update, two by the second (one exactly at its step, which counts), none in the third.
 HAND_MONITOR = (
     '#{"t_start": 0.0, "env_id": "CartPole-v1"}\nr,l,t,timestep,env\n'
