@@ -33,10 +33,9 @@ seconds per rollout are set against their sum.
 ``--rounds N`` measures all of it N times, task after task within each round, with each task's
 ceilings after its rows in odd rounds and before them in even ones. Every ratio (x sb3, x rejax, % of
 ceiling) is taken within a round, between measurements made minutes apart, and the table gives the
-median over rounds with the range. Issue 10's goals (at least 85% of the ceiling; at least 1.1x rejax
-at the same member count) are then read round by round as a one-sided sign test (``goal_verdict``):
-met when every one of 5 rounds reaches the goal (p = 1/32), not met when none does, otherwise not
-decided. This machine's speed moves by tens of percent within minutes, so one round decides nothing.
+median over rounds with the range; each jax row's ratios to its ceiling and to rejax are also listed
+round by round (``round_lines``). A machine's speed can move by tens of percent within minutes, so
+one round says little: docs/performance.md reads the rounds.
 
 With ``--peers`` (CartPole-v1 and Acrobot-v1 only) the same run also measures sbx (one run) and
 rejax 0.1.3 (one run and a vmapped group of as many seeds as the jax group has members) on the same
@@ -51,7 +50,7 @@ makes them ahead).
     .venv/bin/python benchmarks/engine_speed.py --timesteps CartPole-v1=2048 Acrobot-v1=4096 Pendulum-v0=2048 \\
         HopperBulletEnv-v0=2048 --group-seeds 2 --out /tmp/speed.md     # a smoke test
     .venv/bin/python benchmarks/engine_speed.py --envs CartPole-v1 Acrobot-v1 Pendulum-v0 --cores 1 \
-        --timesteps Pendulum-v0=163840 --peers --rounds 5      # issue 10's one-core goals: about 100 minutes
+        --timesteps Pendulum-v0=163840 --peers --rounds 5      # one core, 5 rounds: about 100 minutes
     .venv/bin/python benchmarks/engine_speed.py --envs Acrobot-v1 --cores 1 --timesteps Acrobot-v1=1000000 \
         --peers --group-seeds 0 --skip sb3 sbx --rounds 5      # single runs at the paper's budget, with rejax
 """
@@ -60,7 +59,6 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
-import math
 import multiprocessing
 import statistics
 import sys
@@ -201,12 +199,6 @@ def time_host_parts(spec: RunSpec) -> dict[str, float]:
     }
 
 
-# Issue 10's goals for the jax engine, each read round by round (``goal_verdict``)
-CEILING_GOAL = 0.85  # of its ceiling, for a single run and for a group
-REJAX_GOAL = 1.1  # x rejax's rate at the same member count, measured in the same round
-SIGN_TEST_LEVEL = 0.05  # a goal is met (or not met) only when the rounds say so at this level
-
-
 class Timing(NamedTuple):
     """One engine's run: env steps, wall seconds of the call, and the compile seconds in it."""
 
@@ -239,29 +231,6 @@ def measure(cores: int | None, function: Any, *args: Any) -> dict[str, Any]:
         1, mp_context=context, initializer=prepare_process, initargs=(cores,)
     ) as pool:
         return pool.submit(function, *args).result()
-
-
-def sign_test_p(above: int, rounds: int) -> float:
-    """One-sided sign test: the chance of at least ``above`` of ``rounds`` fair coin flips landing up.
-    ``sign_test_p(5, 5) == 1 / 32``, ``sign_test_p(0, 5) == 1.0``."""
-    return sum(math.comb(rounds, k) for k in range(above, rounds + 1)) / 2**rounds
-
-
-def goal_verdict(values: list[float], goal: float) -> str:
-    """"met", "not met" or "not decided" for a goal of ``values >= goal``, one value per round.
-
-    A round's value is a ratio of two measurements made minutes apart in that round, so the machine's
-    drift between rounds cancels in it but its noise within a round does not. Read as a sign test: met
-    when so many rounds reach the goal that a ratio whose median sat at the goal would give that
-    many at most ``SIGN_TEST_LEVEL`` of the time (5 of 5 rounds: 1/32), not met when as few do (0 of
-    5), otherwise not decided. ``goal_verdict([0.9, 0.88, 0.91, 0.86, 0.95], 0.85) == "met"``,
-    ``goal_verdict([0.9, 0.8, 0.91, 0.86, 0.95], 0.85) == "not decided"``."""
-    above = sum(value >= goal for value in values)
-    if sign_test_p(above, len(values)) <= SIGN_TEST_LEVEL:
-        return "met"
-    if sign_test_p(len(values) - above, len(values)) <= SIGN_TEST_LEVEL:
-        return "not met"
-    return "not decided"
 
 
 def spread(values: list[float], digits: str, unit: str = "") -> str:
@@ -340,23 +309,19 @@ def row_ratios(rounds: list[TaskRound], name: str) -> dict[str, list[float]]:
     return ratios
 
 
-def goal_lines(env_id: str, rounds: list[TaskRound]) -> list[str]:
-    """The goals of the jax rows of ``env_id``, each with its value round by round and its verdict."""
+def round_lines(env_id: str, rounds: list[TaskRound]) -> list[str]:
+    """The jax rows of ``env_id``: each one's share of its ceiling and its ratio to rejax, round by round."""
     lines = []
     for name, kind in rounds[0].kinds.items():
         if kind != "jax":
             continue
         ratios = row_ratios(rounds, name)
-        for key, goal, unit in (("ceiling", CEILING_GOAL, "of its ceiling"), ("rejax", REJAX_GOAL, "rejax")):
-            values = ratios[key]
-            if values:
-                shown = ", ".join(f"{100 * v:.0f}%" if key == "ceiling" else f"{v:.2f}" for v in values)
-                target = f"{100 * goal:.0f}%" if key == "ceiling" else f"{goal}x"
-                above = sum(v >= goal for v in values)
-                lines.append(
-                    f"- {env_id}, {name}, at least {target} {unit}: **{goal_verdict(values, goal)}** "
-                    f"({above} of {len(values)} rounds reach it: {shown})"
-                )
+        if ratios["ceiling"]:
+            shown = ", ".join(f"{100 * value:.0f}%" for value in ratios["ceiling"])
+            lines.append(f"- {env_id}, {name}, of its ceiling: {shown}")
+        if ratios["rejax"]:
+            shown = ", ".join(f"{value:.2f}x" for value in ratios["rejax"])
+            lines.append(f"- {env_id}, {name}, x rejax (same members): {shown}")
     return lines
 
 
@@ -366,7 +331,7 @@ def report(by_task: dict[str, list[TaskRound]], suite: Any, budgets: dict[str, i
     rounds_of = "" if done == args.rounds else f" ({done} of {args.rounds} rounds so far)"
     rows: list[tuple[str, ...]] = []
     host_rows: list[tuple[str, ...]] = []
-    goals: list[str] = []
+    by_round: list[str] = []
     for env_id, rounds in by_task.items():
         spec = suite.spec(env_id, "constant", 0, {"total_timesteps": budgets[env_id]})
         n_rollouts = -(-spec.total_timesteps // (spec.n_steps * spec.n_envs))
@@ -414,7 +379,7 @@ def report(by_task: dict[str, list[TaskRound]], suite: Any, budgets: dict[str, i
                     else "-",
                 )
             )
-        goals += goal_lines(env_id, rounds)
+        by_round += round_lines(env_id, rounds)
 
     header = (
         "task",
@@ -433,11 +398,8 @@ def report(by_task: dict[str, list[TaskRound]], suite: Any, budgets: dict[str, i
         "each round, then its median over rounds.\n\n"
     )
     markdown = f"# Engine speed: env steps per second{rounds_of}\n\n" + rounds_note + markdown_table(header, rows)
-    if goals:
-        markdown += (
-            f"\n\nIssue 10's goals, round by round (met or not met only when a one-sided sign test over the rounds "
-            f"says so at p <= {SIGN_TEST_LEVEL}: with 5 rounds, all 5 or none):\n\n" + "\n".join(goals)
-        )
+    if by_round and done > 1:
+        markdown += "\n\nThe jax rows' ratios, round by round:\n\n" + "\n".join(by_round)
     for index in range(done):
         ceiling_rows = [c for rounds in by_task.values() for c in rounds[index].ceilings.values()]
         if ceiling_rows:

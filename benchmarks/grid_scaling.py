@@ -6,14 +6,14 @@ worker kept on one core (``local-1-core``), local with 1 worker and every core, 
 local instance started by the runner) with 2 CPUs. ``local-2`` is the runner's default, which keeps each
 worker on its own core when the jobs are single runs (``runner.pins_workers``: a Hopper grid, not a
 jax group); ``local-2-shared`` lets both use every core (``pin_workers=False``).
-Printed: wall seconds, aggregate env steps/s, the speed-up of 2 workers over 1 (goal on 2 cores:
->= 1.8x over one core) and Ray's wall time over local's at the same parallelism, with and without
+Printed: wall seconds, aggregate env steps/s, the speed-up of 2 workers over 1 worker on one core
+and Ray's wall time over local's at the same parallelism, with and without
 Ray's start-up.
 
 One worker is not one core: XLA's CPU thread pool is as large as the cores the process may use, so a
 jax worker alone computes on both cores of this machine. ``local-1-core`` runs its grid in a fresh
 process pinned to the first core (``os.sched_setaffinity``; the runner's workers inherit the mask),
-which is the one-core baseline of the issue's goal. Every run of the
+which is the one-core baseline of the speed-up. Every run of the
 grids must give the same returns (same specs, same seeds), which is checked, so the timings are of
 the same work. Wall time includes each worker's start-up and, on the jax engine, its compile.
 
@@ -141,7 +141,7 @@ def main() -> None:
     if "local-1-core" in walls and "local-2" in walls:
         speed_up = walls["local-1-core"] / walls["local-2"]
         training_up = splits["local-1-core"][1] / splits["local-2"][1]
-        print(f"speed-up, 2 workers over 1 worker on one core (local): {speed_up:.2f}x (goal >= 1.8x); "
+        print(f"speed-up, 2 workers over 1 worker on one core (local): {speed_up:.2f}x; "
               f"of the training time alone: {training_up:.2f}x")
     if "local-2-shared" in walls and "local-2" in walls:
         pinned_gain = walls["local-2-shared"] / walls["local-2"]

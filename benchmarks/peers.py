@@ -99,7 +99,7 @@ PEERS: dict[str, dict[str, Any]] = {
         "requirements": [
             *JAX_PINS,
             "rejax==0.1.3",
-            "gymnax==0.0.9",  # < 1.0 for rejax 0.1.3 (issue 10); 0.0.9 is the last 0.0.x
+            "gymnax==0.0.9",  # < 1.0 for rejax 0.1.3; 0.0.9 is the last 0.0.x
             "flax==0.12.8",
             "optax==0.2.9",
             "distrax==0.1.9",

@@ -79,9 +79,9 @@ def pin_cores(cores: int | None) -> None:
 
     Call it before the JAX backend starts (importing ``clipdecay.engines.jax.envs`` starts it): XLA's
     CPU client sizes its thread pools from the cores the process may run on when it is made, so a
-    process pinned later keeps a pool sized for every core, time-sharing the one it is left (session
-    15: two ``tf_XLAEigen`` and two ``llvm-worker`` threads on one core, against one each when pinned
-    first). A late call is refused rather than measured.
+    process pinned later keeps a pool sized for every core, time-sharing the one it is left (two
+    ``tf_XLAEigen`` and two ``llvm-worker`` threads on one core, against one each when pinned first;
+    benchmarks/measured/engine-speed-one-core-epyc.md). A late call is refused rather than measured.
 
     Every thread, because ``os.sched_setaffinity(0, ...)`` sets the calling thread's mask only: threads
     that exist already (torch's, say) keep theirs, and only threads made later inherit it.

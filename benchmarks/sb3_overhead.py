@@ -71,7 +71,7 @@ def main() -> None:
     print(f"\n{spec.env_id}, {spec.total_timesteps:,} steps, {spec.n_envs} envs, median of {args.repeats}:")
     print(f"  plain SB3 PPO          {plain_rate:10,.0f} env steps/s")
     print(f"  clipdecay sb3 engine   {engine_rate:10,.0f} env steps/s")
-    print(f"  ratio engine/plain     {ratio:10.3f}   (logging overhead {100 * (1 - ratio):+.1f}%; goal: at most 5%)")
+    print(f"  ratio engine/plain     {ratio:10.3f}   (logging overhead {100 * (1 - ratio):+.1f}%)")
 
 
 if __name__ == "__main__":

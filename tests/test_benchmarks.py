@@ -208,27 +208,6 @@ def _engine_speed_module():
     return _benchmark_module("engine_speed")
 
 
-@pytest.mark.parametrize(
-    ("above", "rounds", "p"), [(5, 5, 1 / 32), (4, 5, 6 / 32), (0, 5, 1.0), (3, 3, 1 / 8), (6, 6, 1 / 64)]
-)
-def test_sign_test_p_by_hand(above: int, rounds: int, p: float) -> None:
-    assert _engine_speed_module().sign_test_p(above, rounds) == pytest.approx(p)
-
-
-@pytest.mark.parametrize(
-    ("values", "verdict"),
-    [
-        ([0.90, 0.88, 0.91, 0.86, 0.95], "met"),  # 5 of 5 reach 0.85: p = 1/32
-        ([0.90, 0.80, 0.91, 0.86, 0.95], "not decided"),  # 4 of 5: p = 6/32
-        ([0.80, 0.70, 0.84, 0.60, 0.83], "not met"),  # 0 of 5
-        ([0.90, 0.90, 0.90], "not decided"),  # 3 of 3 is p = 1/8: too few rounds to say
-        ([0.85] * 5, "met"),  # the goal is "at least"
-    ],
-)
-def test_goal_verdict_reads_rounds_as_a_sign_test(values: list[float], verdict: str) -> None:
-    assert _engine_speed_module().goal_verdict(values, 0.85) == verdict
-
-
 def test_row_ratios_are_taken_within_each_round() -> None:
     """Two rounds in which the machine runs at full speed and then half speed: every ratio is the same in
     both, and a peer missing from a round leaves that round out of the ratios against it."""
@@ -251,8 +230,8 @@ def test_row_ratios_are_taken_within_each_round() -> None:
     assert ratios["sb3"] == pytest.approx([2.0, 2.0])
     assert ratios["ceiling"] == pytest.approx([0.8, 0.8])
     assert ratios["rejax"] == pytest.approx([1.25])
-    lines = es.goal_lines("CartPole-v1", rounds)
+    lines = es.round_lines("CartPole-v1", rounds)
     assert lines == [
-        "- CartPole-v1, jax, at least 85% of its ceiling: **not decided** (0 of 2 rounds reach it: 80%, 80%)",
-        "- CartPole-v1, jax, at least 1.1x rejax: **not decided** (1 of 1 rounds reach it: 1.25)",
+        "- CartPole-v1, jax, of its ceiling: 80%, 80%",
+        "- CartPole-v1, jax, x rejax (same members): 1.25x",
     ]
