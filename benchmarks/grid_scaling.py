@@ -24,7 +24,7 @@ time, its last ``updates.csv`` row's env steps over its fps (the clock SB3's fps
 compile, before ``model.zip``). The speed-up is printed for both the wall and the training time.
 
 With ``--engine jax`` a JAX task's grid is one group, which the runner cuts into one part per worker
-(README, "Running a grid"); a host-stepped task (``--suite paper --env HopperBulletEnv-v0``) runs one
+(docs/usage.md, "Running a grid"); a host-stepped task (``--suite paper --env HopperBulletEnv-v0``) runs one
 job per spec on either engine, so ``--engine sb3`` and ``--engine jax`` on it compare the engines on
 the same grid.
 

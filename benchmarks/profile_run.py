@@ -1,6 +1,6 @@
 """Where a jax run's wall goes beyond its compile: cProfile of ``train()`` (or, with a member count,
 ``train_group()`` of the runner's group: schedules x seeds, schedule-major) on the paper suite's spec,
-evaluation off, sorted by cumulative time (the README's "The jax engine: speed"). Like
+evaluation off, sorted by cumulative time (docs/performance.md, "The jax engine's speed"). Like
 ``engine_speed.py``, the process's first torch optimizer is made before the clock.
 
     .venv/bin/python benchmarks/profile_run.py CartPole-v1 100000 > benchmarks/measured/profile-cartpole.txt

@@ -64,8 +64,8 @@ DEFAULT_REPEATS = 5
 
 def describe_machine() -> str:
     """The CPU the figures were measured on: its model, the cores this process may use, and its widest
-    vector instructions: figures from different machines are not comparable (README, "The jax engine:
-    speed", has the same benchmark on two of them)."""
+    vector instructions: figures from different machines are not comparable (docs/performance.md has
+    the same benchmark on two of them)."""
     cpuinfo = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else ""
     fields = {key.strip(): value.strip() for key, _, value in (line.partition(":") for line in cpuinfo.splitlines())}
     model = fields.get("model name", "unknown CPU")
