@@ -2,7 +2,7 @@
 
 A document marks a generated table with two comments; everything between them is this script's::
 
-    <!-- table: verdicts.csv; where group=paper/jax metric=mean_all,last100; columns env_id as task | **{verdict}** as verdict -->
+    <!-- table: verdicts.csv; where group=paper/jax metric=last100; columns env_id as task | verdict -->
     | task | verdict |
     |---|---|
     ...
@@ -23,6 +23,8 @@ The spec after ``table:`` / ``value:`` is clauses separated by ``;``:
   column per value of the ``pivot`` column, each cell the template over the one row it names;
 * for ``value:``, the template alone, over the one row the filters leave.
 
+A template cannot hold ``;`` (it separates the clauses).
+
     python scripts/doc_tables.py            # rewrite README.md and docs/*.md in place
     python scripts/doc_tables.py --check    # exit 1, listing the blocks that differ from the CSVs
 """
@@ -42,6 +44,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 REPORT = Path("results/report")
 DOCUMENTS = ("README.md", "docs/*.md")
+CLAUSES = ("where", "columns", "rows", "pivot", "cell")
 BLOCK = re.compile(r"(<!-- (table|value): (.*?) -->)(.*?)(<!-- /\2 -->)", re.S)
 
 
@@ -75,6 +78,9 @@ def _select(root: Path, spec: str) -> tuple[pd.DataFrame, dict[str, str]]:
     keyed = {}
     for clause in clauses:
         keyword, _, rest = clause.partition(" ")
+        if keyword not in CLAUSES:
+            expected = ", ".join(CLAUSES)
+            raise SpecError(f"{spec}: unknown clause {keyword!r} (expected one of {expected}; ';' separates clauses)")
         keyed[keyword] = rest.strip()
     order = []
     for condition in keyed.pop("where", "").split():

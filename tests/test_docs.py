@@ -134,6 +134,7 @@ def test_a_changed_csv_makes_its_blocks_stale(tmp_path: Path) -> None:
         ("verdicts.csv; where group=nothing/jax; columns claim", "no row matches"),
         ("verdicts.csv; where group=paper/jax; columns {planet}", "column 'planet'"),
         ("verdicts.csv; where group=paper/jax; rows claim; pivot env_id; cell {verdict}", "filter further"),
+        ("verdicts.csv; where group=paper/jax; rows claim; pivot env_id; cell {verdict}; n={n}", "unknown clause"),
     ],
 )
 def test_a_bad_spec_is_an_error_that_names_what_is_missing(spec: str, message: str) -> None:
