@@ -64,8 +64,8 @@ DEFAULT_REPEATS = 5
 
 def describe_machine() -> str:
     """The CPU the figures were measured on: its model, the cores this process may use, and its widest
-    vector instructions: figures from different machines are not comparable (README, "The jax engine:
-    speed", has the same benchmark on two of them)."""
+    vector instructions: figures from different machines are not comparable (docs/performance.md has
+    the same benchmark on two of them)."""
     cpuinfo = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else ""
     fields = {key.strip(): value.strip() for key, _, value in (line.partition(":") for line in cpuinfo.splitlines())}
     model = fields.get("model name", "unknown CPU")
@@ -79,9 +79,9 @@ def pin_cores(cores: int | None) -> None:
 
     Call it before the JAX backend starts (importing ``clipdecay.engines.jax.envs`` starts it): XLA's
     CPU client sizes its thread pools from the cores the process may run on when it is made, so a
-    process pinned later keeps a pool sized for every core, time-sharing the one it is left (session
-    15: two ``tf_XLAEigen`` and two ``llvm-worker`` threads on one core, against one each when pinned
-    first). A late call is refused rather than measured.
+    process pinned later keeps a pool sized for every core, time-sharing the one it is left (two
+    ``tf_XLAEigen`` and two ``llvm-worker`` threads on one core, against one each when pinned first;
+    benchmarks/measured/engine-speed-one-core-epyc.md). A late call is refused rather than measured.
 
     Every thread, because ``os.sched_setaffinity(0, ...)`` sets the calling thread's mask only: threads
     that exist already (torch's, say) keep theirs, and only threads made later inherit it.
