@@ -58,19 +58,37 @@ hypotheses:
 
 def write_prereg(tmp_path: Path, hypotheses: str, header: str = HEADER) -> Path:
     path = tmp_path / "prereg.md"
-    path.write_text(f"# A pre-registration\n\n```sh\necho not yaml\n```\n\n```yaml\n{header}{hypotheses}```\n\nAfter.\n")
+    path.write_text(
+        f"# A pre-registration\n\n```sh\necho not yaml\n```\n\n```yaml\n{header}{hypotheses}```\n\nAfter.\n"
+    )
     return path
 
 
-WELCH = "  - {id: A1, claim: lin-best, suite: s, env: E, reading: mean_all, test: welch, schedule: lin, versus: con, direction: greater, seeds: fresh}\n"
+def flow(**fields: object) -> str:
+    """One hypothesis as a line of the yaml block, its fields in the order given."""
+    return "  - {" + ", ".join(f"{key}: {value}" for key, value in fields.items()) + "}\n"
 
 
-def runs_table(cells: dict[tuple[str, str, str], list[float]], first_seed: int = 100, engine: str = "jax") -> pd.DataFrame:
+WELCH_FIELDS = {"claim": "lin-best", "suite": "s", "env": "E", "reading": "mean_all", "test": "welch"}
+WELCH = flow(id="A1", **WELCH_FIELDS, schedule="lin", versus="con", direction="greater", seeds="fresh")
+
+
+def runs_table(
+    cells: dict[tuple[str, str, str], list[float]], first_seed: int = 100, engine: str = "jax"
+) -> pd.DataFrame:
     """A per-run table: ``cells`` maps (suite, env, schedule) to one reading per seed from ``first_seed``;
     mean_all and last100 both take the reading."""
     rows = [
-        {"group": f"{suite}/{engine}", "suite": suite, "engine": engine, "env_id": env, "schedule": schedule,
-         "seed": first_seed + i, "mean_all": value, "last100": value}
+        {
+            "group": f"{suite}/{engine}",
+            "suite": suite,
+            "engine": engine,
+            "env_id": env,
+            "schedule": schedule,
+            "seed": first_seed + i,
+            "mean_all": value,
+            "last100": value,
+        }
         for (suite, env, schedule), values in cells.items()
         for i, value in enumerate(values)
     ]
@@ -87,10 +105,19 @@ def test_the_committed_preregistration_reads_as_thirty_hypotheses() -> None:
     assert (prereg.alpha, prereg.correction, prereg.power) == (0.05, "holm", 0.8)
     assert dict(prereg.seeds) == {"classic": (100, 139), "walker": (100, 106)}
     by_id = {h.id: h for h in prereg.hypotheses}
-    assert (by_id["H29"].suite, by_id["H29"].versus_suite, by_id["H29"].schedule) == ("schedules", "paper-modern", "kl-adaptive")
+    assert (by_id["H29"].suite, by_id["H29"].versus_suite, by_id["H29"].schedule) == (
+        "schedules",
+        "paper-modern",
+        "kl-adaptive",
+    )
     assert by_id["H01"].versus_suite == "paper"
     assert (by_id["H27"].first_seed, by_id["H27"].last_seed, by_id["H27"].seed_count) == (100, 106, 7)
-    assert (by_id["H21"].test, by_id["H21"].value, by_id["H21"].versus, by_id["H21"].direction) == ("one-sample", 500.0, None, "less")
+    assert (by_id["H21"].test, by_id["H21"].value, by_id["H21"].versus, by_id["H21"].direction) == (
+        "one-sample",
+        500.0,
+        None,
+        "less",
+    )
     assert (by_id["H30"].test, by_id["H30"].threshold, by_id["H30"].versus) == ("fisher", -400.0, "constant")
     assert [h.id for h in prereg.hypotheses if h.against_claim] == [f"H{i}" for i in range(21, 27)]
 
@@ -98,20 +125,43 @@ def test_the_committed_preregistration_reads_as_thirty_hypotheses() -> None:
 @pytest.mark.parametrize(
     ("hypotheses", "message"),
     [
-        (WELCH.replace("test: welch", "test: wilcoxon"), r"A1: field 'test' is 'wilcoxon'; expected one of welch, one-sample, fisher"),
-        (WELCH.replace("direction: greater", "direction: up"), r"A1: field 'direction' is 'up'; expected one of greater, less"),
+        (
+            WELCH.replace("test: welch", "test: wilcoxon"),
+            r"A1: field 'test' is 'wilcoxon'; expected one of welch, one-sample, fisher",
+        ),
+        (
+            WELCH.replace("direction: greater", "direction: up"),
+            r"A1: field 'direction' is 'up'; expected one of greater, less",
+        ),
         (WELCH.replace("versus: con, ", ""), r"A1: field 'versus' is missing; a welch test needs versus"),
-        (WELCH.replace("seeds: fresh", "seeds: later"), r"A1: field 'seeds' is 'later'; expected a key of 'seeds': fresh, short"),
+        (
+            WELCH.replace("seeds: fresh", "seeds: later"),
+            r"A1: field 'seeds' is 'later'; expected a key of 'seeds': fresh, short",
+        ),
         (WELCH.replace("reading: mean_all", "reading: eval_mean"), r"A1: field 'reading' is 'eval_mean'"),
         (WELCH.replace("claim: lin-best, ", ""), r"A1: field 'claim' is missing"),
         (WELCH.replace("env: E", "envs: E"), r"A1: field 'env' is missing"),
         (WELCH.replace("seeds: fresh", "seeds: fresh, thresold: 3"), r"A1: field 'thresold' is unknown"),
         (WELCH.replace("seeds: fresh", "seeds: fresh, value: 3"), r"A1: field 'value' is not used by a welch test"),
         (WELCH + WELCH, r"A1: field 'id' is used twice"),
-        (WELCH.replace("test: welch, schedule: lin, versus: con", "test: one-sample, schedule: lin"), r"A1: field 'value' is missing; a one-sample test needs value"),
-        (WELCH.replace("test: welch", "test: fisher"), r"A1: field 'threshold' is missing; a fisher test needs versus and threshold"),
-        (WELCH.replace("test: welch, schedule: lin, versus: con", "test: one-sample, schedule: lin, value: x"), r"A1: field 'value' is 'x'; expected a finite number"),
-        (WELCH.replace("test: welch, schedule: lin, versus: con", "test: one-sample, schedule: lin, value: 5, versus_suite: t"), r"A1: field 'versus_suite' needs a comparison arm"),
+        (
+            WELCH.replace("test: welch, schedule: lin, versus: con", "test: one-sample, schedule: lin"),
+            r"A1: field 'value' is missing; a one-sample test needs value",
+        ),
+        (
+            WELCH.replace("test: welch", "test: fisher"),
+            r"A1: field 'threshold' is missing; a fisher test needs versus and threshold",
+        ),
+        (
+            WELCH.replace("test: welch, schedule: lin, versus: con", "test: one-sample, schedule: lin, value: x"),
+            r"A1: field 'value' is 'x'; expected a finite number",
+        ),
+        (
+            WELCH.replace(
+                "test: welch, schedule: lin, versus: con", "test: one-sample, schedule: lin, value: 5, versus_suite: t"
+            ),
+            r"A1: field 'versus_suite' needs a comparison arm",
+        ),
     ],
 )
 def test_a_wrong_hypothesis_is_named_with_its_field(tmp_path: Path, hypotheses: str, message: str) -> None:
@@ -220,12 +270,49 @@ def test_fisher_test_by_hand() -> None:
 
 # --- The table and the verdicts -------------------------------------------------------------------
 
-FAMILY = (
-    "  - {id: B1, claim: lin-best, suite: s, env: E, reading: mean_all, test: welch, schedule: lin, versus: con, direction: greater, seeds: fresh}\n"
-    "  - {id: B2, claim: at-ten, suite: s, env: E, reading: last100, test: one-sample, schedule: con, value: 10, direction: less, seeds: fresh}\n"
-    "  - {id: B3, claim: lin-fails-less, suite: s, env: E, reading: last100, test: fisher, schedule: lin, versus: con, threshold: 5, direction: less, seeds: fresh}\n"
-    "  - {id: B4, claim: lin-best, suite: s, env: F, reading: mean_all, test: welch, schedule: lin, versus: con, direction: greater, seeds: fresh}\n"
-    "  - {id: B5, claim: other-suite, suite: t, versus_suite: s, env: E, reading: mean_all, test: welch, schedule: kl, versus: con, direction: greater, seeds: short}\n"
+FAMILY = "".join(
+    [
+        flow(id="B1", **WELCH_FIELDS, schedule="lin", versus="con", direction="greater", seeds="fresh"),
+        flow(
+            id="B2",
+            claim="at-ten",
+            suite="s",
+            env="E",
+            reading="last100",
+            test="one-sample",
+            schedule="con",
+            value=10,
+            direction="less",
+            seeds="fresh",
+        ),
+        flow(
+            id="B3",
+            claim="lin-fails-less",
+            suite="s",
+            env="E",
+            reading="last100",
+            test="fisher",
+            schedule="lin",
+            versus="con",
+            threshold=5,
+            direction="less",
+            seeds="fresh",
+        ),
+        flow(id="B4", **{**WELCH_FIELDS, "env": "F"}, schedule="lin", versus="con", direction="greater", seeds="fresh"),
+        flow(
+            id="B5",
+            claim="other-suite",
+            suite="t",
+            versus_suite="s",
+            env="E",
+            reading="mean_all",
+            test="welch",
+            schedule="kl",
+            versus="con",
+            direction="greater",
+            seeds="short",
+        ),
+    ]
 )
 
 
@@ -258,9 +345,14 @@ def test_the_table_tests_each_hypothesis_on_its_own_runs(tmp_path: Path) -> None
     assert pd.isna(table.loc["B2", "n_versus"]) and bool(table.loc["B2", "against_claim"])
     # lin fails (reading < 5) 0 of 5 times, con 3 of 5
     fisher = fisher_test(0, 5, 3, 5, "less")
-    assert table.loc["B3", ["schedule_mean", "versus_mean", "estimate", "p"]].tolist() == pytest.approx([0.0, 0.6, -0.6, fisher.p])
+    assert table.loc["B3", ["schedule_mean", "versus_mean", "estimate", "p"]].tolist() == pytest.approx(
+        [0.0, 0.6, -0.6, fisher.p]
+    )
     assert table.loc["B4", "verdict"] == NOT_TESTED and table.loc["B4", "p"] == 1.0
-    assert table.loc["B4", "reason"] == "1 run(s) of s/jax/F/lin with mean_all at seeds 100-104 (at least 2 per arm needed)"
+    assert (
+        table.loc["B4", "reason"]
+        == "1 run(s) of s/jax/F/lin with mean_all at seeds 100-104 (at least 2 per arm needed)"
+    )
     assert table.loc["B4", ["n_schedule", "n_versus"]].tolist() == [1, 2]
     # the comparison arm of B5 comes from suite s; kl's seed without a reading is left out
     assert table.loc["B5", ["n_schedule", "n_versus", "versus_mean"]].tolist() == [3, 3, 2.0]
@@ -273,7 +365,9 @@ def test_the_table_tests_each_hypothesis_on_its_own_runs(tmp_path: Path) -> None
 
 def test_verdicts_read_holm_then_the_interval(tmp_path: Path) -> None:
     prereg = read_preregistration(write_prereg(tmp_path, WELCH))
-    far_below = runs_table({("s", "E", "lin"): [1.0, 2.0, 3.0, 1.5, 2.5], ("s", "E", "con"): [10.0, 11.0, 12.0, 10.5, 11.5]})
+    far_below = runs_table(
+        {("s", "E", "lin"): [1.0, 2.0, 3.0, 1.5, 2.5], ("s", "E", "con"): [10.0, 11.0, 12.0, 10.5, 11.5]}
+    )
     close = runs_table({("s", "E", "lin"): [1.0, 2.0, 3.0, 1.5, 2.5], ("s", "E", "con"): [1.1, 2.0, 2.9, 1.5, 2.4]})
     assert confirmatory_table(prereg, far_below)["verdict"].item() == CONTRADICTED
     assert confirmatory_table(prereg, close)["verdict"].item() == UNRESOLVED
@@ -297,12 +391,18 @@ def verdict_rows(*rows: tuple[str, str, str, bool]) -> pd.DataFrame:
 
 def test_claim_verdicts_follow_the_prereg() -> None:
     table = verdict_rows(
-        ("best", "H1", HOLDS, False), ("best", "H2", HOLDS, False),
-        ("mixed", "H3", HOLDS, False), ("mixed", "H4", UNRESOLVED, False),
-        ("refuted", "H5", HOLDS, False), ("refuted", "H6", CONTRADICTED, False),
-        ("equal", "H7", UNRESOLVED, True), ("equal", "H8", UNRESOLVED, True),
-        ("unequal", "H9", UNRESOLVED, True), ("unequal", "H10", HOLDS, True),
-        ("partial", "H11", HOLDS, False), ("partial", "H12", NOT_TESTED, False),
+        ("best", "H1", HOLDS, False),
+        ("best", "H2", HOLDS, False),
+        ("mixed", "H3", HOLDS, False),
+        ("mixed", "H4", UNRESOLVED, False),
+        ("refuted", "H5", HOLDS, False),
+        ("refuted", "H6", CONTRADICTED, False),
+        ("equal", "H7", UNRESOLVED, True),
+        ("equal", "H8", UNRESOLVED, True),
+        ("unequal", "H9", UNRESOLVED, True),
+        ("unequal", "H10", HOLDS, True),
+        ("partial", "H11", HOLDS, False),
+        ("partial", "H12", NOT_TESTED, False),
     )
     claims = claim_verdicts(table).set_index("claim")
     assert list(claims.index) == ["best", "mixed", "refuted", "equal", "unequal", "partial"]
@@ -314,7 +414,7 @@ def test_claim_verdicts_follow_the_prereg() -> None:
         "unequal": CONTRADICTED,  # a test against the claim that holds refutes it
         "partial": NOT_TESTED,
     }
-    assert claims.loc["unequal", "reason"] == "H10 against the claim"
+    assert claims.loc["unequal", "reason"] == "against the claim: H10"
     assert claims.loc["best", ["hold", "of", "hypotheses"]].tolist() == [2, 2, "H1, H2"]
 
 
@@ -322,7 +422,11 @@ def test_failure_rates_describe_every_schedule_of_the_task(tmp_path: Path) -> No
     prereg = read_preregistration(write_prereg(tmp_path, FAMILY))
     rates = failure_rates(prereg, family_runs())
     # task E's suites in the family: s and t; threshold 5 on last100, seeds 100-104
-    assert rates[["suite", "schedule", "n", "failed"]].values.tolist() == [["s", "con", 5, 3], ["s", "lin", 5, 0], ["t", "kl", 3, 0]]
+    assert rates[["suite", "schedule", "n", "failed"]].values.tolist() == [
+        ["s", "con", 5, 3],
+        ["s", "lin", 5, 0],
+        ["t", "kl", 3, 0],
+    ]
     assert rates.loc[0, ["rate", "ci_low", "ci_high"]].tolist() == pytest.approx([0.6, *wilson_interval(3, 5)])
 
 
@@ -334,7 +438,9 @@ def test_power_rows_invert_the_power_at_the_planned_seeds(tmp_path: Path) -> Non
     assert power.loc["B1", ["sd_schedule", "sd_versus", "n_planned"]].tolist() == pytest.approx([sd_x, sd_y, 5])
     strict = 0.05 / 5
     assert power.loc["B1", "alpha_strict"] == pytest.approx(strict)
-    assert float(welch_power(power.loc["B1", "detectable_strict"], sd_x, sd_y, 5, 5, strict)) == pytest.approx(0.8, abs=1e-6)
+    assert float(welch_power(power.loc["B1", "detectable_strict"], sd_x, sd_y, 5, 5, strict)) == pytest.approx(
+        0.8, abs=1e-6
+    )
     assert power.loc["B1", "detectable_alpha"] < power.loc["B1", "detectable_strict"]
     effect = np.mean([20, 21, 22, 23, 24]) - np.mean([1, 2, 3, 9, 10, 99])  # 1.33, against sd 39.5
     assert power.loc["B1", "exploratory_estimate"] == pytest.approx(effect)
@@ -342,7 +448,7 @@ def test_power_rows_invert_the_power_at_the_planned_seeds(tmp_path: Path) -> Non
     assert float(welch_power(effect, sd_x, sd_y, needed - 1, needed - 1, strict)) < 0.8
     assert float(welch_power(effect, sd_x, sd_y, needed, needed, strict)) >= 0.8
     assert power.loc["B5", "n_planned"] == 3
-    assert power.loc["B4", "reason"].startswith("1 run(s) of s/jax/F/lin")
+    assert power.loc["B4", "note"].startswith("1 run(s) of s/jax/F/lin")
     # con's exploratory mean 20.7 lies above 10, the other side of "less": never detected
     assert power.loc["B2", ["seeds_strict", "seeds_alpha"]].tolist() == ["> 10000", "> 10000"]
     # B3's exploratory failure rates: lin 0 of 5, con 3 of 6 (seed 5's 99 passes); normal approximation
@@ -364,7 +470,9 @@ def test_stability_uses_the_first_seeds_in_order(tmp_path: Path) -> None:
     table = stability_table(prereg, runs, exploratory, sizes=(3, 5))
     # a 5-seed range holds fewer than three of the sizes: 3, 4, 5
     assert table[["draw", "size", "seeds", "n_schedule"]].values.tolist() == [
-        ["exploratory", 10, "0-9", 3], ["confirmatory", 3, "100-102", 3], ["confirmatory", 4, "100-103", 4],
+        ["exploratory", 10, "0-9", 3],
+        ["confirmatory", 3, "100-102", 3],
+        ["confirmatory", 4, "100-103", 4],
         ["confirmatory", 5, "100-104", 5],
     ]
     assert table.loc[1, "estimate"] == pytest.approx(welch_test(lin[:3], con[:3], "greater").estimate)
@@ -393,8 +501,10 @@ def test_the_family_on_a_standin_table_has_its_format(standin: tuple[pd.DataFram
     assert (table.drop(index=["H27", "H28"])["n_schedule"] == 10).all()
     # kl-adaptive from the schedules suite against paper-modern's constant
     paper_modern = exploratory[
-        (exploratory["suite"] == "paper-modern") & (exploratory["engine"] == "jax")
-        & (exploratory["env_id"] == "Pendulum-v0") & (exploratory["schedule"] == "constant")
+        (exploratory["suite"] == "paper-modern")
+        & (exploratory["engine"] == "jax")
+        & (exploratory["env_id"] == "Pendulum-v0")
+        & (exploratory["schedule"] == "constant")
     ]
     assert table.loc["H29", "versus_mean"] == pytest.approx(paper_modern["mean_all"].mean())
     assert table.loc["H29", ["n_schedule", "n_versus"]].tolist() == [10, 10]
@@ -409,7 +519,13 @@ def test_write_confirmatory_writes_every_table(standin: tuple[pd.DataFrame, pd.D
     prereg = read_preregistration(PREREGISTRATION)
     paths = write_confirmatory(prereg, runs, exploratory, tmp_path / "out")
     assert [p.name for p in paths] == [
-        "confirmatory.csv", "claims.csv", "power.csv", "stability.csv", "failure_rates.csv", "confirmatory.md", "stability.png"
+        "confirmatory.csv",
+        "claims.csv",
+        "power.csv",
+        "stability.csv",
+        "failure_rates.csv",
+        "confirmatory.md",
+        "stability.png",
     ]
     assert all(p.exists() and p.stat().st_size > 0 for p in paths)
     written = pd.read_csv(paths[0])

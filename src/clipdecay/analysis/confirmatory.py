@@ -173,7 +173,9 @@ def preregistration_from_mapping(data: Any) -> Preregistration:
         if not 0 < number < 1:
             raise ValueError(f"preregistration: field '{field}' is {number}; expected a number between 0 and 1")
     if data["correction"] not in CORRECTIONS:
-        raise ValueError(f"preregistration: field 'correction' is {data['correction']!r}; expected one of {CORRECTIONS}")
+        raise ValueError(
+            f"preregistration: field 'correction' is {data['correction']!r}; expected one of {CORRECTIONS}"
+        )
     seeds = _seed_ranges(data["seeds"])
     if not isinstance(data["hypotheses"], list) or not data["hypotheses"]:
         raise ValueError("preregistration: field 'hypotheses' must be a non-empty list")
@@ -221,9 +223,15 @@ def _seed_ranges(value: Any) -> dict[str, tuple[int, int]]:
         raise ValueError(f"preregistration: field 'seeds' is {value!r}; expected a mapping of names to [first, last]")
     ranges = {}
     for key, pair in value.items():
-        ok = isinstance(pair, list) and len(pair) == 2 and all(isinstance(s, int) and not isinstance(s, bool) for s in pair)
+        ok = (
+            isinstance(pair, list)
+            and len(pair) == 2
+            and all(isinstance(s, int) and not isinstance(s, bool) for s in pair)
+        )
         if not ok or pair[0] > pair[1] or pair[0] < 0:
-            raise ValueError(f"preregistration: field 'seeds.{key}' is {pair!r}; expected [first, last] with 0 <= first <= last")
+            raise ValueError(
+                f"preregistration: field 'seeds.{key}' is {pair!r}; expected [first, last] with 0 <= first <= last"
+            )
         ranges[str(key)] = (pair[0], pair[1])
     return ranges
 
@@ -238,7 +246,9 @@ def _hypothesis(entry: Any, index: int, seeds: Mapping[str, tuple[int, int]]) ->
     if entry["test"] not in TESTS:
         raise ValueError(f"{where}: field 'test' is {entry['test']!r}; expected one of {', '.join(TESTS)}")
     if entry["direction"] not in DIRECTIONS:
-        raise ValueError(f"{where}: field 'direction' is {entry['direction']!r}; expected one of {', '.join(DIRECTIONS)}")
+        raise ValueError(
+            f"{where}: field 'direction' is {entry['direction']!r}; expected one of {', '.join(DIRECTIONS)}"
+        )
     if entry["reading"] not in READINGS:
         raise ValueError(f"{where}: field 'reading' is {entry['reading']!r}; expected one of {', '.join(READINGS)}")
     if entry["seeds"] not in seeds:
@@ -246,10 +256,14 @@ def _hypothesis(entry: Any, index: int, seeds: Mapping[str, tuple[int, int]]) ->
     needed = _BY_TEST[entry["test"]]
     for field in needed:
         if field not in entry:
-            raise ValueError(f"{where}: field '{field}' is missing; a {entry['test']} test needs {' and '.join(needed)}")
+            raise ValueError(
+                f"{where}: field '{field}' is missing; a {entry['test']} test needs {' and '.join(needed)}"
+            )
     for field in ("versus", "value", "threshold"):
         if field in entry and field not in needed:
-            raise ValueError(f"{where}: field '{field}' is not used by a {entry['test']} test; expected only {' and '.join(needed)}")
+            raise ValueError(
+                f"{where}: field '{field}' is not used by a {entry['test']} test; expected only {' and '.join(needed)}"
+            )
     if "versus_suite" in entry and "versus" not in entry:
         raise ValueError(f"{where}: field 'versus_suite' needs a comparison arm; a {entry['test']} test has none")
     first, last = seeds[entry["seeds"]]
@@ -302,7 +316,9 @@ def _no_spread_p(estimate: float, direction: str) -> float:
     return 0.0 if on_tested_side else 1.0
 
 
-def welch_test(x: Sequence[float], y: Sequence[float], direction: str, confidence: float = CONFIDENCE) -> OneSidedResult:
+def welch_test(
+    x: Sequence[float], y: Sequence[float], direction: str, confidence: float = CONFIDENCE
+) -> OneSidedResult:
     """Welch's one-sided t-test of ``mean(x) - mean(y)`` (``scipy.stats.ttest_ind``, ``equal_var=False``).
 
     The estimate is the difference of means with its two-sided Welch interval (Welch-Satterthwaite
@@ -376,7 +392,10 @@ def fisher_test(
     :param confidence: coverage of the interval.
     """
     _check_direction(direction)
-    (low_x, high_x), (low_y, high_y) = wilson_interval(failed_x, n_x, confidence), wilson_interval(failed_y, n_y, confidence)
+    (low_x, high_x), (low_y, high_y) = (
+        wilson_interval(failed_x, n_x, confidence),
+        wilson_interval(failed_y, n_y, confidence),
+    )
     rate_x, rate_y = failed_x / n_x, failed_y / n_y
     estimate = rate_x - rate_y
     low = estimate - math.hypot(rate_x - low_x, high_y - rate_y)
@@ -387,7 +406,8 @@ def fisher_test(
 
 
 def holm_adjust(p: Sequence[float]) -> np.ndarray:
-    """Holm's step-down adjusted p-values: the i-th smallest of m is ``max over j <= i of (m - j + 1) p_(j)``, capped at 1.
+    """Holm's step-down adjusted p-values, capped at 1: the i-th smallest of m p-values becomes
+    ``max over j <= i of (m - j + 1) p_(j)``.
 
     :param p: raw p-values of the whole family, each in [0, 1].
     """
@@ -574,14 +594,14 @@ def _claim_verdict(rows: pd.DataFrame) -> tuple[str, str]:
     supporting, against = rows[~rows["against_claim"]], rows[rows["against_claim"]]
     refuting = pd.concat([supporting[supporting["verdict"] == CONTRADICTED], against[against["verdict"] == HOLDS]])
     if not refuting.empty:
-        return CONTRADICTED, f"{_ids(refuting)} against the claim"
+        return CONTRADICTED, f"against the claim: {_ids(refuting)}"
     untested = rows[rows["verdict"] == NOT_TESTED]
     if not untested.empty:
-        return NOT_TESTED, f"{_ids(untested)} not tested"
+        return NOT_TESTED, f"not tested: {_ids(untested)}"
     if against.empty and (supporting["verdict"] == HOLDS).all():
-        return HOLDS, f"all of {_ids(rows)} hold"
+        return HOLDS, f"all hold: {_ids(rows)}"
     unresolved = pd.concat([supporting[supporting["verdict"] != HOLDS], against])
-    return UNRESOLVED, f"{_ids(unresolved)} do not hold"
+    return UNRESOLVED, f"not held: {_ids(unresolved)}"
 
 
 def claim_verdicts(table: pd.DataFrame) -> pd.DataFrame:
@@ -614,7 +634,19 @@ def claim_verdicts(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-FAILURE_COLUMNS = ("env", "reading", "threshold", "seeds", "suite", "schedule", "n", "failed", "rate", "ci_low", "ci_high")
+FAILURE_COLUMNS = (
+    "env",
+    "reading",
+    "threshold",
+    "seeds",
+    "suite",
+    "schedule",
+    "n",
+    "failed",
+    "rate",
+    "ci_low",
+    "ci_high",
+)
 
 
 def failure_rates(prereg: Preregistration, runs: pd.DataFrame) -> pd.DataFrame:
@@ -626,18 +658,35 @@ def failure_rates(prereg: Preregistration, runs: pd.DataFrame) -> pd.DataFrame:
     :param runs: one row per run (the columns of ``results/report/runs.csv``).
     """
     cells = _cells(runs, prereg)
-    readings = {(h.env, h.reading, h.threshold, h.first_seed, h.last_seed): h for h in prereg.hypotheses if h.test == "fisher"}
+    readings = {
+        (h.env, h.reading, h.threshold, h.first_seed, h.last_seed): h for h in prereg.hypotheses if h.test == "fisher"
+    }
     rows = []
     for (env, reading, threshold, first, last), hypothesis in readings.items():
         suites = dict.fromkeys(s for h in prereg.hypotheses if h.env == env for s in (h.suite, h.versus_suite))
-        for suite, schedule in ((key[0], key[3]) for key in cells if key[1:3] == (prereg.engine, env) and key[0] in suites):
+        for suite, schedule in (
+            (key[0], key[3]) for key in cells if key[1:3] == (prereg.engine, env) and key[0] in suites
+        ):
             arm = _arm(cells, hypothesis, suite, schedule, prereg.engine, (first, last))
             if arm.empty:
                 continue
             failed, n = _failed(arm, threshold), len(arm)
-            row = (env, reading, threshold, f"{first}-{last}", suite, schedule, n, failed, failed / n, *wilson_interval(failed, n))
+            row = (
+                env,
+                reading,
+                threshold,
+                f"{first}-{last}",
+                suite,
+                schedule,
+                n,
+                failed,
+                failed / n,
+                *wilson_interval(failed, n),
+            )
             rows.append(dict(zip(FAILURE_COLUMNS, row, strict=True)))
-    return pd.DataFrame(rows, columns=list(FAILURE_COLUMNS)).sort_values(["env", "suite", "schedule"], ignore_index=True)
+    return pd.DataFrame(rows, columns=list(FAILURE_COLUMNS)).sort_values(
+        ["env", "suite", "schedule"], ignore_index=True
+    )
 
 
 # --- Power ----------------------------------------------------------------------------------------
@@ -648,13 +697,14 @@ def _toward_test(hypothesis: Hypothesis, estimate: float) -> float:
     return estimate if hypothesis.direction == "greater" else -estimate
 
 
-def _power_functions(hypothesis: Hypothesis, arms: _Arms, alpha: float):
-    """Power as a function of the effect (at the planned n) and of n (at the exploratory effect), and the
-    largest effect considered."""
+def _power_functions(hypothesis: Hypothesis, arms: _Arms, estimate: float, alpha: float):
+    """Power as a function of the effect (at the planned n) and of n (at the exploratory ``estimate``),
+    and the largest effect considered."""
     planned = hypothesis.seed_count
     if hypothesis.test == "fisher":
         rate_x = _arm_mean(hypothesis, arms.schedule)
         rate_y = _arm_mean(hypothesis, arms.versus)
+
         # the power to see arm x's rate moved from arm y's by the effect, toward the tested side
         def toward(effect):
             return (rate_y, rate_y - effect) if hypothesis.direction == "less" else (rate_y + effect, rate_y)
@@ -667,7 +717,7 @@ def _power_functions(hypothesis: Hypothesis, arms: _Arms, alpha: float):
             largest,
         )
     sd_x = float(arms.schedule.std(ddof=1))
-    effect = _toward_test(hypothesis, _test(hypothesis, arms).estimate)
+    effect = _toward_test(hypothesis, estimate)
     if hypothesis.test == "one-sample":
         return (
             lambda d: float(one_sample_power(d, sd_x, planned, alpha)),
@@ -721,19 +771,21 @@ def power_table(prereg: Preregistration, exploratory_runs: pd.DataFrame, cap: in
             "detectable_alpha": float("nan"),
             "seeds_strict": "",
             "seeds_alpha": "",
-            "reason": arms.missing,
+            "note": arms.missing,
         }
         if not arms.missing:
             row["exploratory_estimate"] = _test(hypothesis, arms).estimate
             for level, alpha in (("strict", strict), ("alpha", prereg.alpha)):
-                power_at_effect, power_at_n, largest = _power_functions(hypothesis, arms, alpha)
+                power_at_effect, power_at_n, largest = _power_functions(
+                    hypothesis, arms, row["exploratory_estimate"], alpha
+                )
                 if largest == 0 and hypothesis.test != "fisher":  # no spread: any effect on the tested side is seen
                     row[f"detectable_{level}"] = 0.0
-                    row["reason"] = "no spread in the exploratory draw"
+                    row["note"] = "no spread in the exploratory draw"
                 else:
                     row[f"detectable_{level}"] = smallest_detectable(power_at_effect, prereg.power, largest)
                     if math.isnan(row[f"detectable_{level}"]):
-                        row["reason"] = "no effect in range (a rate stays within 0 and 1) reaches the power"
+                        row["note"] = "no effect in range (a rate stays within 0 and 1) reaches the power"
                 row[f"seeds_{level}"] = _seeds_text(seeds_needed(power_at_n, prereg.power, cap), cap)
         rows.append(row)
     table = pd.DataFrame(rows)
@@ -822,19 +874,30 @@ def stability_figure(table: pd.DataFrame, path: Path, columns: int = 6) -> Path:
     for ax, hypothesis_id in zip(axes, ids, strict=False):
         panel = table[table["id"] == hypothesis_id].reset_index(drop=True)
         positions = np.arange(len(panel))
-        colors = ["0.55" if d == "exploratory" else "tab:blue" for d in panel["draw"]]
-        for x, (_, row), color in zip(positions, panel.iterrows(), colors, strict=True):
-            if pd.notna(row["estimate"]):
-                ax.errorbar(
-                    x, row["estimate"], yerr=[[row["estimate"] - row["ci_low"]], [row["ci_high"] - row["estimate"]]],
-                    fmt="o", color=color, markersize=3, capsize=2, linewidth=1,
-                )
+        for draw, color in (("exploratory", "0.55"), ("confirmatory", "tab:blue")):
+            points = panel[(panel["draw"] == draw) & panel["estimate"].notna()]
+            ax.errorbar(
+                positions[points.index],
+                points["estimate"].to_numpy(),
+                yerr=[
+                    (points["estimate"] - points["ci_low"]).to_numpy(),
+                    (points["ci_high"] - points["estimate"]).to_numpy(),
+                ],
+                fmt="o",
+                color=color,
+                markersize=3,
+                capsize=2,
+                linewidth=1,
+            )
         ax.axhline(0, color="black", linestyle="--", linewidth=0.7)
-        ax.set_xticks(positions, ["expl." if d == "exploratory" else str(s) for d, s in zip(panel["draw"], panel["size"], strict=True)])
+        ax.set_xticks(
+            positions,
+            ["expl." if d == "exploratory" else str(s) for d, s in zip(panel["draw"], panel["size"], strict=True)],
+        )
         arrow = "↑" if panel["direction"].iloc[0] == "greater" else "↓"
         ax.set_title(f"{_panel_title(panel.iloc[0])} {arrow}", fontsize=7)
         ax.tick_params(labelsize=6)
-    for ax in axes[len(ids):]:
+    for ax in axes[len(ids) :]:
         ax.set_axis_off()
     fig.supxlabel("seeds per arm (first n fresh seeds; expl. = exploratory draw)", fontsize=8)
     fig.supylabel("estimate with 95% interval", fontsize=8)
@@ -866,6 +929,11 @@ def _markdown(frame: pd.DataFrame) -> str:
         for row in frame.itertuples(index=False)
     )
     return header + body
+
+
+def _versus_text(table: pd.DataFrame) -> pd.Series:
+    """The comparison schedule, or the value a one-sample test compares with."""
+    return table["versus"].where(table["versus"].notna(), table["value"].map(lambda v: f"{v:g}" if pd.notna(v) else ""))
 
 
 def _rounded(frame: pd.DataFrame) -> pd.DataFrame:
@@ -906,8 +974,26 @@ def write_confirmatory(
         paths.append(out / f"{name}.csv")
         _rounded(frame).to_csv(paths[-1], index=False)
     figure = stability_figure(tables["stability"], out / "stability.png")
-    shown = ["id", "claim", "env", "suite", "reading", "test", "schedule", "versus", "direction", "n_schedule",
-             "n_versus", "estimate", "ci_low", "ci_high", "p", "p_holm", "verdict", "reason"]
+    shown = [
+        "id",
+        "claim",
+        "env",
+        "suite",
+        "reading",
+        "test",
+        "schedule",
+        "versus",
+        "direction",
+        "n_schedule",
+        "n_versus",
+        "estimate",
+        "ci_low",
+        "ci_high",
+        "p",
+        "p_holm",
+        "verdict",
+        "reason",
+    ]
     text = "\n".join(
         [
             "# Confirmatory round",
@@ -920,7 +1006,7 @@ def write_confirmatory(
             "",
             "## Hypotheses",
             "",
-            _markdown(table[shown]),
+            _markdown(table.assign(versus=_versus_text(table))[shown]),
             "## Claims",
             "",
             _markdown(tables["claims"]),

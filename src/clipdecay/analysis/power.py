@@ -65,7 +65,9 @@ def one_sample_power(difference: ArrayLike, sd: float, n: ArrayLike, alpha: floa
     return _t_power(d * np.sqrt(size) / sd, size - 1, alpha)
 
 
-def two_proportion_power(rate_x: ArrayLike, rate_y: ArrayLike, n_x: ArrayLike, n_y: ArrayLike, alpha: float) -> np.ndarray:
+def two_proportion_power(
+    rate_x: ArrayLike, rate_y: ArrayLike, n_x: ArrayLike, n_y: ArrayLike, alpha: float
+) -> np.ndarray:
     """Power, by the normal approximation, of a one-sided test that rate x is above rate y.
 
     :param rate_x: true rate of arm x (the arm the test expects higher).
