@@ -452,7 +452,9 @@ def test_power_rows_invert_the_power_at_the_planned_seeds(tmp_path: Path) -> Non
     # con's exploratory mean 20.7 lies above 10, the other side of "less": never detected
     assert power.loc["B2", ["seeds_strict", "seeds_alpha"]].tolist() == ["> 10000", "> 10000"]
     # B3's exploratory failure rates: lin 0 of 5, con 3 of 6 (seed 5's 99 passes); normal approximation
-    assert power.loc["B3", "exploratory_estimate"] == pytest.approx(-0.5)
+    assert power.loc["B3", ["schedule_mean", "versus_mean", "exploratory_estimate"]].tolist() == pytest.approx(
+        [0.0, 0.5, -0.5]
+    )
     assert int(power.loc["B3", "seeds_alpha"]) <= int(power.loc["B3", "seeds_strict"])
 
 
@@ -479,6 +481,14 @@ def test_stability_uses_the_first_seeds_in_order(tmp_path: Path) -> None:
     assert table.loc[0, "estimate"] == pytest.approx(2.0 - 2 / 3)
     png = stability_figure(table, tmp_path / "figure" / "stability.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5_000
+
+
+def test_the_figure_leaves_out_what_was_not_tested(tmp_path: Path) -> None:
+    prereg = read_preregistration(write_prereg(tmp_path, FAMILY))
+    table = stability_table(prereg, family_runs(), family_runs().assign(seed=lambda r: r["seed"] - 100))
+    assert table[table["id"] == "B4"]["estimate"].isna().all()
+    png = stability_figure(table, tmp_path / "stability.png", columns=2)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 # --- The whole family ------------------------------------------------------------------------------

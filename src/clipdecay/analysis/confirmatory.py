@@ -746,7 +746,8 @@ def power_table(prereg: Preregistration, exploratory_runs: pd.DataFrame, cap: in
     ``seeds_strict`` and ``seeds_alpha`` are the seeds per arm the exploratory effect would need at the
     same levels, ``> cap`` when more (always so when the exploratory effect is not on the tested side).
     Welch and one-sample rows use the noncentral t from the exploratory standard deviations; Fisher rows
-    the normal approximation of ``clipdecay.analysis.power``, from the exploratory failure rates.
+    the normal approximation of ``clipdecay.analysis.power``, from the exploratory failure rates
+    (``schedule_mean`` and ``versus_mean``, the arms' means for the other tests).
 
     :param prereg: the pre-registration.
     :param exploratory_runs: the exploratory runs, one row per run (seeds 0-9 are used).
@@ -765,6 +766,8 @@ def power_table(prereg: Preregistration, exploratory_runs: pd.DataFrame, cap: in
             "n_exploratory_versus": pd.NA if arms.versus is None else len(arms.versus),
             "sd_schedule": float(arms.schedule.std(ddof=1)) if hypothesis.test != "fisher" else float("nan"),
             "sd_versus": float(arms.versus.std(ddof=1)) if hypothesis.test == "welch" else float("nan"),
+            "schedule_mean": _arm_mean(hypothesis, arms.schedule),
+            "versus_mean": hypothesis.value if hypothesis.test == "one-sample" else _arm_mean(hypothesis, arms.versus),
             "exploratory_estimate": float("nan"),
             "alpha_strict": strict,
             "detectable_strict": float("nan"),
@@ -869,7 +872,10 @@ def stability_figure(table: pd.DataFrame, path: Path, columns: int = 6) -> Path:
     ids = list(dict.fromkeys(table["id"]))
     rows = math.ceil(len(ids) / columns)
     fig = Figure(figsize=(2.3 * columns, 2.0 * rows))
-    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.35 / rows, top=1 - 0.25 / rows, wspace=0.35, hspace=0.75)
+    width, height = fig.get_size_inches()  # margins in inches: room for the shared axis labels
+    fig.subplots_adjust(
+        left=0.75 / width, right=0.99, bottom=0.7 / height, top=1 - 0.5 / height, wspace=0.35, hspace=0.75
+    )
     axes = fig.subplots(rows, columns, squeeze=False).ravel()
     for ax, hypothesis_id in zip(axes, ids, strict=False):
         panel = table[table["id"] == hypothesis_id].reset_index(drop=True)
@@ -890,6 +896,8 @@ def stability_figure(table: pd.DataFrame, path: Path, columns: int = 6) -> Path:
                 linewidth=1,
             )
         ax.axhline(0, color="black", linestyle="--", linewidth=0.7)
+        if panel["estimate"].isna().all():
+            ax.text(0.5, 0.5, NOT_TESTED, transform=ax.transAxes, ha="center", va="center", fontsize=7)
         ax.set_xticks(
             positions,
             ["expl." if d == "exploratory" else str(s) for d, s in zip(panel["draw"], panel["size"], strict=True)],
