@@ -270,50 +270,21 @@ def test_fisher_test_by_hand() -> None:
 
 # --- The table and the verdicts -------------------------------------------------------------------
 
+LAST100_ON_E = {"suite": "s", "env": "E", "reading": "last100"}
+# fmt: off
 FAMILY = "".join(
     [
         flow(id="B1", **WELCH_FIELDS, schedule="lin", versus="con", direction="greater", seeds="fresh"),
-        flow(
-            id="B2",
-            claim="at-ten",
-            suite="s",
-            env="E",
-            reading="last100",
-            test="one-sample",
-            schedule="con",
-            value=10,
-            direction="less",
-            seeds="fresh",
-        ),
-        flow(
-            id="B3",
-            claim="lin-fails-less",
-            suite="s",
-            env="E",
-            reading="last100",
-            test="fisher",
-            schedule="lin",
-            versus="con",
-            threshold=5,
-            direction="less",
-            seeds="fresh",
-        ),
+        flow(id="B2", claim="at-ten", **LAST100_ON_E, test="one-sample", schedule="con", value=10, direction="less",
+             seeds="fresh"),
+        flow(id="B3", claim="lin-fails-less", **LAST100_ON_E, test="fisher", schedule="lin", versus="con", threshold=5,
+             direction="less", seeds="fresh"),
         flow(id="B4", **{**WELCH_FIELDS, "env": "F"}, schedule="lin", versus="con", direction="greater", seeds="fresh"),
-        flow(
-            id="B5",
-            claim="other-suite",
-            suite="t",
-            versus_suite="s",
-            env="E",
-            reading="mean_all",
-            test="welch",
-            schedule="kl",
-            versus="con",
-            direction="greater",
-            seeds="short",
-        ),
+        flow(id="B5", **{**WELCH_FIELDS, "claim": "other-suite", "suite": "t"}, versus_suite="s", schedule="kl",
+             versus="con", direction="greater", seeds="short"),
     ]
 )
+# fmt: on
 
 
 def family_runs() -> pd.DataFrame:
@@ -390,20 +361,16 @@ def verdict_rows(*rows: tuple[str, str, str, bool]) -> pd.DataFrame:
 
 
 def test_claim_verdicts_follow_the_prereg() -> None:
+    # fmt: off
     table = verdict_rows(
-        ("best", "H1", HOLDS, False),
-        ("best", "H2", HOLDS, False),
-        ("mixed", "H3", HOLDS, False),
-        ("mixed", "H4", UNRESOLVED, False),
-        ("refuted", "H5", HOLDS, False),
-        ("refuted", "H6", CONTRADICTED, False),
-        ("equal", "H7", UNRESOLVED, True),
-        ("equal", "H8", UNRESOLVED, True),
-        ("unequal", "H9", UNRESOLVED, True),
-        ("unequal", "H10", HOLDS, True),
-        ("partial", "H11", HOLDS, False),
-        ("partial", "H12", NOT_TESTED, False),
+        ("best", "H1", HOLDS, False), ("best", "H2", HOLDS, False),
+        ("mixed", "H3", HOLDS, False), ("mixed", "H4", UNRESOLVED, False),
+        ("refuted", "H5", HOLDS, False), ("refuted", "H6", CONTRADICTED, False),
+        ("equal", "H7", UNRESOLVED, True), ("equal", "H8", UNRESOLVED, True),
+        ("unequal", "H9", UNRESOLVED, True), ("unequal", "H10", HOLDS, True),
+        ("partial", "H11", HOLDS, False), ("partial", "H12", NOT_TESTED, False),
     )
+    # fmt: on
     claims = claim_verdicts(table).set_index("claim")
     assert list(claims.index) == ["best", "mixed", "refuted", "equal", "unequal", "partial"]
     assert claims["verdict"].to_dict() == {
