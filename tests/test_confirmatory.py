@@ -418,7 +418,7 @@ def test_power_rows_invert_the_power_at_the_planned_seeds(tmp_path: Path) -> Non
     assert power.loc["B4", "note"].startswith("1 run(s) of s/jax/F/lin")
     # con's exploratory mean 20.7 lies above 10, the other side of "less": never detected
     assert power.loc["B2", ["seeds_strict", "seeds_alpha"]].tolist() == ["> 10000", "> 10000"]
-    # B3's exploratory failure rates: lin 0 of 5, con 3 of 6 (seed 5's 99 passes); normal approximation
+    # B3's exploratory failure rates: lin 0 of 5, con 3 of 6 (seed 5's 99 passes); exact power
     assert power.loc["B3", ["schedule_mean", "versus_mean", "exploratory_estimate"]].tolist() == pytest.approx(
         [0.0, 0.5, -0.5]
     )

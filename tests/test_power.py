@@ -1,5 +1,5 @@
 """The power of the pre-registered tests (clipdecay.analysis.power): against the null, known sample
-sizes, the normal limit and hand-computed values."""
+sizes, the normal limit, hand-computed values and, for Fisher's test, scipy's test table by table."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import pytest
 import scipy.stats
 
 from clipdecay.analysis.power import (
+    fisher_power,
     one_sample_power,
     seeds_needed,
     smallest_detectable,
-    two_proportion_power,
     welch_power,
 )
 
@@ -22,7 +22,8 @@ def test_every_power_is_alpha_at_no_effect() -> None:
     # a test's power at no effect is its level: the noncentral t with noncentrality 0 is the central t
     assert float(welch_power(0.0, 3.0, 5.0, 12, 7, 0.01)) == pytest.approx(0.01, rel=1e-9)
     assert float(one_sample_power(0.0, 2.0, 9, 0.05)) == pytest.approx(0.05, rel=1e-9)
-    assert float(two_proportion_power(0.2, 0.2, 40, 40, 0.05)) == pytest.approx(0.05, rel=1e-9)
+    # Fisher's test is discrete and conditional: at equal rates it rejects at most alpha of the time
+    assert 0.0 < fisher_power(0.2, 0.2, 40, 40, 0.05) <= 0.05
 
 
 def test_seeds_needed_for_a_medium_effect_are_the_textbook_sizes() -> None:
@@ -54,19 +55,35 @@ def test_welch_power_uses_the_welch_satterthwaite_degrees_of_freedom() -> None:
     assert abs(student - by_hand) > 0.05
 
 
-def test_two_proportion_power_by_hand() -> None:
-    # 0.5 against 0.3 with 100 per arm: pooled 0.4, se0 = sqrt(0.4 * 0.6 * 0.02) = 0.0692820,
-    # se1 = sqrt(0.25 / 100 + 0.21 / 100) = 0.0678233, power = Phi((0.2 - 1.6448536 se0) / se1)
-    by_hand = scipy.stats.norm.cdf((0.2 - 1.6448536 * 0.0692820) / 0.0678233)
-    assert float(two_proportion_power(0.5, 0.3, 100, 100, 0.05)) == pytest.approx(by_hand, abs=1e-6)
-    assert by_hand == pytest.approx(0.8977, abs=1e-4)
+@pytest.mark.parametrize(
+    ("rate_x", "rate_y", "n_x", "n_y", "alpha"),
+    [(0.1, 0.5, 8, 7, 0.05), (0.0, 0.3, 10, 10, 0.01), (0.2, 0.2, 6, 9, 0.1), (0.05, 0.6, 12, 5, 0.05 / 30)],
+)
+def test_fisher_power_sums_the_tables_scipy_rejects(
+    rate_x: float, rate_y: float, n_x: int, n_y: int, alpha: float
+) -> None:
+    by_table = sum(
+        scipy.stats.binom.pmf(a, n_x, rate_x) * scipy.stats.binom.pmf(b, n_y, rate_y)
+        for a in range(n_x + 1)
+        for b in range(n_y + 1)
+        if scipy.stats.fisher_exact([[a, n_x - a], [b, n_y - b]], alternative="less").pvalue <= alpha
+    )
+    assert fisher_power(rate_x, rate_y, n_x, n_y, alpha) == pytest.approx(by_table, rel=1e-12)
+
+
+def test_fisher_power_by_hand() -> None:
+    # arm x never fails, arm y fails with rate 0.5, 3 runs each: at alpha 0.06 the test rejects only
+    # 0 of 3 against 3 of 3 (p = 1 / C(6, 3) = 0.05), which happens with probability 0.5^3; the next
+    # table, 0 of 3 against 2 of 3, has p = C(4, 3) / C(6, 3) = 0.2
+    assert fisher_power(0.0, 0.5, 3, 3, 0.06) == pytest.approx(0.125, rel=1e-12)
+    assert fisher_power(0.0, 0.5, 3, 3, 0.049) == 0.0
 
 
 def test_no_spread_is_seen_at_any_effect_on_the_tested_side() -> None:
     assert float(welch_power(0.1, 0.0, 0.0, 3, 3, 0.05)) == 1.0
     assert float(welch_power(0.0, 0.0, 0.0, 3, 3, 0.05)) == 0.0
     assert float(one_sample_power(-0.1, 0.0, 3, 0.05)) == 0.0
-    assert float(two_proportion_power(0.0, 0.0, 10, 10, 0.05)) == 0.0
+    assert fisher_power(0.0, 0.0, 10, 10, 0.05) == 0.0
 
 
 def test_smallest_detectable_inverts_the_power() -> None:

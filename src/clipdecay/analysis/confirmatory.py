@@ -31,11 +31,12 @@ import yaml
 from matplotlib.figure import Figure
 
 from clipdecay.analysis.power import (
+    FISHER_SEEDS_CAP,
     SEEDS_CAP,
+    fisher_power,
     one_sample_power,
     seeds_needed,
     smallest_detectable,
-    two_proportion_power,
     welch_power,
 )
 
@@ -704,17 +705,17 @@ def _power_functions(hypothesis: Hypothesis, arms: _Arms, estimate: float, alpha
     if hypothesis.test == "fisher":
         rate_x = _arm_mean(hypothesis, arms.schedule)
         rate_y = _arm_mean(hypothesis, arms.versus)
+        less = hypothesis.direction == "less"
 
-        # the power to see arm x's rate moved from arm y's by the effect, toward the tested side
-        def toward(effect):
-            return (rate_y, rate_y - effect) if hypothesis.direction == "less" else (rate_y + effect, rate_y)
+        def power(rate_schedule: float, n: int) -> float:  # the tested arm first for "less", second for "greater"
+            pair = (rate_schedule, rate_y) if less else (rate_y, rate_schedule)
+            return fisher_power(*pair, n, n, alpha)
 
-        largest = rate_y if hypothesis.direction == "less" else 1.0 - rate_y
-        higher, lower = (rate_y, rate_x) if hypothesis.direction == "less" else (rate_x, rate_y)
+        # the effect moves the schedule's rate away from the comparison's, toward the tested side
         return (
-            lambda effect: float(two_proportion_power(*toward(effect), planned, planned, alpha)),
-            lambda n: float(two_proportion_power(higher, lower, n, n, alpha)),
-            largest,
+            lambda effect: power(rate_y - effect if less else rate_y + effect, planned),
+            lambda n: power(rate_x, n),
+            rate_y if less else 1.0 - rate_y,
         )
     sd_x = float(arms.schedule.std(ddof=1))
     effect = _toward_test(hypothesis, estimate)
@@ -746,8 +747,9 @@ def power_table(prereg: Preregistration, exploratory_runs: pd.DataFrame, cap: in
     ``seeds_strict`` and ``seeds_alpha`` are the seeds per arm the exploratory effect would need at the
     same levels, ``> cap`` when more (always so when the exploratory effect is not on the tested side).
     Welch and one-sample rows use the noncentral t from the exploratory standard deviations; Fisher rows
-    the normal approximation of ``clipdecay.analysis.power``, from the exploratory failure rates
-    (``schedule_mean`` and ``versus_mean``, the arms' means for the other tests).
+    the exact power (``clipdecay.analysis.power.fisher_power``) from the exploratory failure rates
+    (``schedule_mean`` and ``versus_mean``, the arms' means for the other tests), their seeds searched
+    up to ``FISHER_SEEDS_CAP`` at most.
 
     :param prereg: the pre-registration.
     :param exploratory_runs: the exploratory runs, one row per run (seeds 0-9 are used).
@@ -789,7 +791,8 @@ def power_table(prereg: Preregistration, exploratory_runs: pd.DataFrame, cap: in
                     row[f"detectable_{level}"] = smallest_detectable(power_at_effect, prereg.power, largest)
                     if math.isnan(row[f"detectable_{level}"]):
                         row["note"] = "no effect in range (a rate stays within 0 and 1) reaches the power"
-                row[f"seeds_{level}"] = _seeds_text(seeds_needed(power_at_n, prereg.power, cap), cap)
+                search = min(cap, FISHER_SEEDS_CAP) if hypothesis.test == "fisher" else cap
+                row[f"seeds_{level}"] = _seeds_text(seeds_needed(power_at_n, prereg.power, search), search)
         rows.append(row)
     table = pd.DataFrame(rows)
     table["n_exploratory_versus"] = table["n_exploratory_versus"].astype("Int64")
@@ -1022,7 +1025,7 @@ def write_confirmatory(
             "",
             f"Smallest effect toward the tested side detected with power {prereg.power:g} at the planned seeds per "
             f"arm, at alpha / {len(table)} (strict) and at alpha, and the seeds per arm the exploratory effect "
-            "would need. Fisher rows: normal approximation.",
+            "would need (noncentral t; Fisher rows: exact, by enumeration).",
             "",
             _markdown(tables["power"]),
             "## Failure rates (description, not tests)",

@@ -6,9 +6,10 @@ effect is ``difference`` *in the tested direction* (a positive number is an effe
 * Welch's t-test: the noncentral t (``scipy.stats.nct``) with the Welch-Satterthwaite degrees of
   freedom of the two arms' standard deviations and sizes, noncentrality ``difference / se``.
 * The one-sample t-test: the noncentral t with ``n - 1`` degrees of freedom.
-* Fisher's exact test: a normal approximation, the one-sided two-proportion z-test with the pooled
-  variance under the null (Fleiss, Levin & Paik, *Statistical Methods for Rates and Proportions*, 2003,
-  section 4.2, without continuity correction). At few failures it overstates the exact test's power.
+* Fisher's exact test: exact, by enumerating the two binomial failure counts and summing the
+  probability of the tables the test rejects. Its power saws up and down with n (the test is
+  discrete), so ``seeds_needed`` finds an n where it crosses the target, not always the smallest; the
+  enumeration grows as n^2, so its search stops at ``FISHER_SEEDS_CAP``.
 
 ``smallest_detectable`` and ``seeds_needed`` invert these: the smallest effect a given n detects, and
 the smallest n (equal per arm) that detects a given effect.
@@ -24,6 +25,7 @@ import scipy.stats
 from numpy.typing import ArrayLike
 
 SEEDS_CAP = 10_000
+FISHER_SEEDS_CAP = 1_000
 
 
 def _t_power(noncentrality: np.ndarray, df: np.ndarray, alpha: float) -> np.ndarray:
@@ -65,25 +67,27 @@ def one_sample_power(difference: ArrayLike, sd: float, n: ArrayLike, alpha: floa
     return _t_power(d * np.sqrt(size) / sd, size - 1, alpha)
 
 
-def two_proportion_power(
-    rate_x: ArrayLike, rate_y: ArrayLike, n_x: ArrayLike, n_y: ArrayLike, alpha: float
-) -> np.ndarray:
-    """Power, by the normal approximation, of a one-sided test that rate x is above rate y.
+def fisher_power(rate_x: float, rate_y: float, n_x: int, n_y: int, alpha: float) -> float:
+    """Exact power of Fisher's one-sided test that arm x fails less often than arm y (``alternative="less"``
+    on the table ``[[failed_x, n_x - failed_x], [failed_y, n_y - failed_y]]``); swap the arms for ``greater``.
 
-    :param rate_x: true rate of arm x (the arm the test expects higher).
-    :param rate_y: true rate of arm y.
+    :param rate_x: true failure rate of arm x.
+    :param rate_y: true failure rate of arm y.
     :param n_x: runs in arm x.
     :param n_y: runs in arm y.
     :param alpha: one-sided level.
     """
-    px, py, nx, ny = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (rate_x, rate_y, n_x, n_y)))
-    pooled = (nx * px + ny * py) / (nx + ny)
-    se_null = np.sqrt(pooled * (1 - pooled) * (1 / nx + 1 / ny))
-    se_true = np.sqrt(px * (1 - px) / nx + py * (1 - py) / ny)
-    margin = (px - py) - scipy.stats.norm.ppf(1 - alpha) * se_null
-    with np.errstate(divide="ignore", invalid="ignore"):
-        power = scipy.stats.norm.cdf(margin / se_true)
-    return np.where(se_true > 0, power, (margin > 0).astype(float))
+    failed_x = np.arange(n_x + 1)[:, np.newaxis]
+    failed_y = np.arange(n_y + 1)[np.newaxis, :]
+    # Given the total failures, the test rejects when at most `critical` of them fall in arm x: the
+    # largest count whose one-sided p, P(at most that many in arm x | margins), is at most alpha.
+    total = np.arange(n_x + n_y + 1)
+    first_above = scipy.stats.hypergeom.ppf(alpha, n_x + n_y, total, n_x)
+    at_or_below = scipy.stats.hypergeom.cdf(first_above, n_x + n_y, total, n_x) <= alpha
+    critical = np.where(at_or_below, first_above, first_above - 1)
+    rejected = failed_x <= critical[failed_x + failed_y]
+    weight = scipy.stats.binom.pmf(failed_x, n_x, rate_x) * scipy.stats.binom.pmf(failed_y, n_y, rate_y)
+    return float(weight[rejected].sum())
 
 
 def smallest_detectable(power_at: Callable[[float], float], power: float, upper: float) -> float:
@@ -103,8 +107,9 @@ def smallest_detectable(power_at: Callable[[float], float], power: float, upper:
 def seeds_needed(power_at_n: Callable[[int], float], power: float, cap: int = SEEDS_CAP) -> int | None:
     """The smallest n (per arm, from 2 up to ``cap``) whose power reaches ``power``; None beyond the cap.
 
-    Found by bisection, since the power of each test above grows with n for an effect on the tested side
-    (and never reaches a target above ``alpha`` for an effect on the other side).
+    Found by bisection, since the power of the t-tests grows with n for an effect on the tested side (and
+    never reaches a target above ``alpha`` for an effect on the other side); Fisher's saws around that
+    growth, so for it the n found is one where the power crosses the target.
 
     :param power_at_n: power as a function of the size.
     :param power: target power (0.8).
