@@ -1020,6 +1020,10 @@ def write_confirmatory(
             _markdown(table.assign(versus=_versus_text(table))[shown]),
             "## Claims",
             "",
+            "A claim holds when every one of its hypotheses holds. A one-sample hypothesis states its claim's "
+            "negation (the mean differs from the value the claim names), so when it holds it contradicts its claim, "
+            "and a claim with one can be contradicted but never confirmed.",
+            "",
             _markdown(tables["claims"]),
             "## Power (from the exploratory draw)",
             "",
