@@ -1,0 +1,85 @@
+"""The Ray executor: a local Ray instance, progress reported from the tasks, node loss, jax groups."""
+
+import threading
+
+import pytest
+import ray
+from runner_grids import jax_grid, returns, same_run, wait_for
+
+from clipdecay import runner
+from clipdecay.spec import load_suite
+
+
+@pytest.mark.slow
+def test_ray_executor_on_a_local_ray_instance_matches_the_local_executor(tmp_path, local_grid) -> None:
+    specs, reference_out, _ = local_grid
+    summary = runner.run_grid(specs, tmp_path, executor="ray", workers=2, quiet=True)
+    assert summary.exit_code == 0 and len(summary.done) == len(specs)
+    assert not ray.is_initialized()  # the instance the runner started is shut down again
+    for spec in specs:
+        directory = spec.run_dir(tmp_path)
+        assert sorted(path.name for path in directory.iterdir()) == sorted(
+            path.name for path in spec.run_dir(reference_out).iterdir()
+        )
+        assert returns(directory) == returns(spec.run_dir(reference_out))
+
+
+@pytest.mark.slow
+def test_a_ray_grid_shows_the_steps_of_runs_while_they_train(tmp_path) -> None:
+    """A Ray task reports its env steps to the driver's StepBoard as it trains, so the grid's progress
+    moves before the run returns: a count between 0 and the budget can only have come from there."""
+    spec = load_suite("quick").spec("CartPole-v1", "constant", 0, {"total_timesteps": 20480, "eval_freq": 0})
+    seen: list[int] = []
+    summary = runner.run_grid([spec], tmp_path, executor="ray", workers=1, quiet=True, on_progress=seen.append)
+    assert summary.exit_code == 0 and seen[-1] == spec.total_timesteps
+    during = seen[:-1]
+    assert during, "no step count reached the driver before the run returned"
+    assert all(0 < steps < spec.total_timesteps and steps % 256 == 0 for steps in during)  # whole updates
+    assert during == sorted(during)
+
+
+@pytest.mark.slow
+def test_ray_two_node_cluster_survives_losing_a_worker_node(tmp_path, local_grid) -> None:
+    from ray.cluster_utils import Cluster
+    from ray.util.state import list_tasks
+
+    specs, reference_out, _ = local_grid
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    worker_node = cluster.add_node(num_cpus=1)
+    cluster.wait_for_nodes()
+    outcome: dict = {}
+    try:
+        ray.init(address=cluster.address)
+        thread = threading.Thread(
+            target=lambda: outcome.update(summary=runner.run_grid(specs, tmp_path, executor="ray", quiet=True))
+        )
+        thread.start()
+
+        def running_on_worker_node() -> bool:
+            tasks = list_tasks(filters=[("state", "=", "RUNNING")])
+            return any(task.node_id == worker_node.node_id for task in tasks)
+
+        wait_for(running_on_worker_node, what="a run on the worker node")
+        cluster.remove_node(worker_node)  # its raylet and workers die mid-run
+        thread.join(timeout=600)
+        assert not thread.is_alive()
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+    summary = outcome["summary"]
+    assert summary.exit_code == 0 and len(summary.done) == len(specs)
+    for spec in specs:  # the run that lost its node was retried on the head and is the same run
+        assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(reference_out))
+
+
+@pytest.mark.slow
+def test_a_jax_grid_on_ray_is_split_over_its_cpus(tmp_path, jax_one_worker) -> None:
+    specs, jobs, seen = jax_grid(), [], []
+    summary = runner.run_grid(
+        specs, tmp_path, executor="ray", workers=2, quiet=True, on_start=jobs.extend, on_progress=seen.append
+    )
+    assert summary.exit_code == 0 and len(summary.done) == len(specs)
+    assert [job.specs for job in jobs] == [tuple(specs[:3]), tuple(specs[3:])]  # 2 CPUs, 1 each
+    assert seen[-1] == sum(spec.total_timesteps for spec in specs)
+    for spec in specs:
+        same_run(spec.run_dir(tmp_path), spec.run_dir(jax_one_worker))
