@@ -206,6 +206,8 @@ def _run(args: argparse.Namespace) -> int:
             import ray  # noqa: F401
         except ImportError:
             raise UsageError("--executor ray needs Ray: pip install 'clipdecay[ray]'") from None
+        if args.ray_address is not None:
+            runner.check_ray_address(args.ray_address)  # before the engines load: fails in seconds
     try:
         runner.import_gym_packages(args.gym_packages)
     except ImportError as err:

@@ -1,10 +1,17 @@
 """The Ray executor: a local Ray instance, progress reported from the tasks, node loss, jax groups."""
 
+import contextlib
+import os
+import socket
+import subprocess
+import sys
 import threading
+import time
+from collections.abc import Iterator
 
 import pytest
 import ray
-from runner_grids import jax_grid, returns, same_run, wait_for
+from runner_grids import jax_grid, returns, same_run, tiny_grid, wait_for
 
 from clipdecay import runner
 from clipdecay.spec import load_suite
@@ -83,3 +90,39 @@ def test_a_jax_grid_on_ray_is_split_over_its_cpus(tmp_path, jax_one_worker) -> N
     assert seen[-1] == sum(spec.total_timesteps for spec in specs)
     for spec in specs:
         same_run(spec.run_dir(tmp_path), spec.run_dir(jax_one_worker))
+
+
+@contextlib.contextmanager
+def unreachable_address() -> Iterator[str]:
+    """A localhost port bound on every interface but not listening: connections to it are refused,
+    and no other process can take it while the test runs."""
+    with socket.socket() as blocker:
+        blocker.bind(("", 0))
+        yield f"127.0.0.1:{blocker.getsockname()[1]}"
+
+
+def test_run_grid_on_an_unreachable_ray_address_raises_before_anything_is_created(tmp_path) -> None:
+    with unreachable_address() as address, pytest.raises(ValueError, match="no Ray cluster reachable") as raised:
+        runner.run_grid(tiny_grid(), tmp_path / "grid", executor="ray", ray_address=address, quiet=True)
+    assert address in str(raised.value) and "\n" not in str(raised.value)
+    assert not ray.is_initialized() and not any(tmp_path.iterdir())
+
+
+def test_an_unreachable_ray_address_is_a_one_line_error_and_creates_nothing(tmp_path) -> None:
+    with unreachable_address() as address:
+        out = tmp_path / "grid"
+        # with token authentication on and no token Ray refuses at once; with it off (or a token) Ray
+        # waits minutes for the cluster: the address is checked before Ray gets that far
+        env = {**os.environ, "RAY_AUTH_MODE": "disabled"}
+        args = ["run", "quick", "--executor", "ray", "--ray-address", address, "--out", str(out)]
+        started = time.monotonic()
+        done = subprocess.run(
+            [sys.executable, "-m", "clipdecay.cli", *args], env=env, capture_output=True, text=True, timeout=120
+        )
+        took = time.monotonic() - started
+    assert done.returncode == 2, done.stderr
+    assert took < 30, f"the error took {took:.0f} s"
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("clipdecay: error: ray address"), done.stderr
+    assert address in lines[0] and "refused" in lines[0]
+    assert not out.exists() and not any(tmp_path.iterdir())

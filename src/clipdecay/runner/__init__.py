@@ -34,7 +34,7 @@ from clipdecay.runner.jobs import Job, import_gym_packages, train_job
 from clipdecay.runner.pinning import pins_workers, worker_cores
 from clipdecay.runner.planning import MIN_PART, describe_plan, part_sizes, plan, start_order
 from clipdecay.runner.progress import GridProgress, GridSummary, format_metric
-from clipdecay.runner.ray import StepBoard, StepReporter, ray_job, write_returned_files
+from clipdecay.runner.ray import StepBoard, StepReporter, check_ray_address, ray_job, write_returned_files
 
 __all__ = [
     "EXECUTORS",
@@ -44,6 +44,7 @@ __all__ = [
     "Job",
     "StepBoard",
     "StepReporter",
+    "check_ray_address",
     "describe_plan",
     "format_metric",
     "import_gym_packages",

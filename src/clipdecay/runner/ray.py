@@ -9,6 +9,7 @@ waits. Ray itself is imported only when a grid uses it.
 
 from __future__ import annotations
 
+import socket
 import tempfile
 import time
 from collections.abc import Iterator, Sequence
@@ -26,28 +27,78 @@ RAY_MAX_RETRIES = 3
 """Ray re-runs a task whose worker process or node died this many times before it counts as failed."""
 RAY_REPORT_SECONDS = 0.5
 """A Ray task tells the driver its env steps at most this often (``StepReporter``)."""
+RAY_CONNECT_SECONDS = 5.0
+"""A Ray cluster's address counts as unreachable when a connection to it takes longer than this (the
+same bound as Ray's own first attempt to reach a GCS)."""
 
 
 @contextmanager
 def ray_session(workers: int | None, address: str | None) -> Iterator[int]:
     """Ray for the grid: a new local instance (``workers`` CPUs) or the cluster at ``address``, unless
-    this process is connected already. Yields the cluster's CPUs; shuts down what it started."""
+    this process is connected already. Yields the cluster's CPUs; shuts down what it started.
+
+    Raises ``ValueError`` (one line) when ``address`` cannot be reached (``check_ray_address``) or Ray
+    refuses the connection (e.g. a cluster that wants an authentication token).
+    """
     import ray
 
     started_here = not ray.is_initialized()
     if started_here:
-        ray.init(  # "local": always a new instance, never one an earlier process left running
-            address=address or "local",
-            num_cpus=workers if address is None else None,
-            include_dashboard=False,
-            log_to_driver=False,
-            configure_logging=False,
-        )
+        if address is not None:
+            check_ray_address(address)
+        try:
+            ray.init(  # "local": always a new instance, never one an earlier process left running
+                address=address or "local",
+                num_cpus=workers if address is None else None,
+                include_dashboard=False,
+                log_to_driver=False,
+                configure_logging=False,
+            )
+        except ConnectionError as err:  # ray.exceptions.AuthenticationError is one too
+            if address is None:
+                raise
+            raise ValueError(f"ray address {address!r}: {str(err).splitlines()[0]}") from None
     try:
         yield int(ray.cluster_resources().get("CPU", 1))
     finally:
         if started_here:
             ray.shutdown()
+
+
+def check_ray_address(address: str, timeout: float = RAY_CONNECT_SECONDS) -> None:
+    """Raise ``ValueError`` (one line) unless a Ray cluster's address accepts a connection in ``timeout`` s.
+
+    ``ray.init(address=...)`` does not bound its wait for a cluster that is not there: it retries its
+    connection to the cluster's GCS (the head node's control store, the port ``ray start --head``
+    prints) 20 times by default, each try waiting out Ray's connection and cluster-id timeouts, so a
+    wrong address would hang the grid for many minutes. Ray offers no documented option to shorten that wait (only internal ``RAY_...``
+    environment variables, which would change Ray's behaviour for the whole process), so the address
+    is probed first with a plain TCP connection to the GCS port, bounded by ``timeout``. The address
+    probed is the one ``ray.init`` would use: ``auto`` is looked up as Ray does (``RAY_ADDRESS``, or
+    the cluster the last ``ray start`` on this machine made), and ``localhost`` becomes this node's
+    address, on which the GCS listens. A Ray Client address (``ray://host:port``) is probed at its
+    host and port. A port that accepts connections but is not a Ray cluster still gets Ray's wait.
+
+    :param address: as ``ray.init`` takes it: ``host:port``, ``auto`` or ``ray://host:port``.
+    :param timeout: seconds a connection may take.
+    """
+    from ray._private.services import canonicalize_bootstrap_address_or_die  # what ray.init resolves with
+
+    client_prefix = "ray://"
+    try:
+        if address.startswith(client_prefix):
+            target = address[len(client_prefix) :]
+        else:
+            target = canonicalize_bootstrap_address_or_die(address)
+        host, _, port = target.rpartition(":")
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            pass
+    except (OSError, ValueError) as err:  # ConnectionError (nothing found for auto) is an OSError
+        reason = f"nothing answered within {timeout:g} s" if isinstance(err, TimeoutError) else str(err)
+        raise ValueError(
+            f"ray address {address!r}: no Ray cluster reachable ({reason}); expected the address of a running "
+            "cluster's head node (host:port, as `ray start --head` prints it), or auto for one started here"
+        ) from None
 
 
 class StepBoard:
