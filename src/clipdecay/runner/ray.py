@@ -71,13 +71,14 @@ def check_ray_address(address: str, timeout: float = RAY_CONNECT_SECONDS) -> Non
     ``ray.init(address=...)`` does not bound its wait for a cluster that is not there: it retries its
     connection to the cluster's GCS (the head node's control store, the port ``ray start --head``
     prints) 20 times by default, each try waiting out Ray's connection and cluster-id timeouts, so a
-    wrong address would hang the grid for many minutes. Ray offers no documented option to shorten that wait (only internal ``RAY_...``
-    environment variables, which would change Ray's behaviour for the whole process), so the address
-    is probed first with a plain TCP connection to the GCS port, bounded by ``timeout``. The address
-    probed is the one ``ray.init`` would use: ``auto`` is looked up as Ray does (``RAY_ADDRESS``, or
-    the cluster the last ``ray start`` on this machine made), and ``localhost`` becomes this node's
-    address, on which the GCS listens. A Ray Client address (``ray://host:port``) is probed at its
-    host and port. A port that accepts connections but is not a Ray cluster still gets Ray's wait.
+    wrong address would hang the grid for many minutes. Ray offers no documented option to shorten
+    that wait (only internal ``RAY_...`` environment variables, which would change Ray's behaviour
+    for the whole process), so the address is probed first with a plain TCP connection to the GCS
+    port, bounded by ``timeout``. The address probed is the one ``ray.init`` would use: ``auto`` is
+    looked up as Ray does (``RAY_ADDRESS``, or the cluster the last ``ray start`` on this machine
+    made), and ``localhost`` becomes this node's address, on which the GCS listens. A Ray Client
+    address (``ray://host:port``) is probed at its host and port. A port that accepts connections but
+    is not a Ray cluster still gets Ray's wait.
 
     :param address: as ``ray.init`` takes it: ``host:port``, ``auto`` or ``ray://host:port``.
     :param timeout: seconds a connection may take.
