@@ -1,22 +1,74 @@
 """Ctrl-C and SIGTERM: a grid stops, leaves its interrupted runs incomplete, and a rerun finishes them."""
 
+import os
+import re
 import signal
+import subprocess
+import time
 
 import pytest
-from runner_grids import cli_run, wait_for
+from runner_grids import cli_run, tiny_grid, wait_for
 
 from clipdecay import rundir
+from clipdecay.runner import interrupt
+
+STEPS = 20480
 
 
 @pytest.mark.slow
-def test_ctrl_c_leaves_interrupted_runs_incomplete(tmp_path) -> None:
-    # 200,000 steps a run (minutes): no run can finish between the signal and the driver's exit, so
-    # an exit within the timeout is the interrupt's doing (the driver gives its workers 10 s)
-    grid = cli_run(tmp_path, "--workers", "2", "--set", "total_timesteps=200000")
+@pytest.mark.parametrize("to", ["process group", "driver"])
+def test_ctrl_c_stops_the_grid_with_one_line_per_interrupted_run_and_a_rerun_finishes_it(tmp_path, to) -> None:
+    # 20,480 steps a run: far more than can be trained between the signal and the driver's exit, so
+    # every run that was training is interrupted, and a rerun still takes only a minute or two
+    budget = ("--workers", "2", "--set", f"total_timesteps={STEPS}")
+    run_dirs = [spec.run_dir(tmp_path) for spec in tiny_grid(total_timesteps=STEPS)]
+    runs = len(run_dirs)
+    # a session of its own, as a terminal's foreground job is a process group of its own
+    grid = cli_run(tmp_path, *budget, stderr=subprocess.PIPE, start_new_session=True)
     wait_for(lambda: any(tmp_path.rglob(rundir.UPDATES_FILE)), what="training to start")
-    grid.send_signal(signal.SIGINT)  # the driver stops its workers, as Ctrl-C in a terminal does
-    output, _ = grid.communicate(timeout=120)
-    assert grid.returncode == 130, output
-    assert "interrupted (rerun to finish them)" in output
-    results = [rundir.read_result(path.parent) for path in tmp_path.rglob(rundir.SPEC_FILE)]
-    assert all(result is None or result["status"] == "done" for result in results)  # nothing marked failed
+    sent = time.monotonic()
+    if to == "process group":
+        os.killpg(grid.pid, signal.SIGINT)  # Ctrl-C in a terminal: driver and workers at once
+    else:
+        grid.send_signal(signal.SIGINT)  # `kill -INT` of the driver alone: it stops its workers
+    output, errors = grid.communicate(timeout=120)
+    took = time.monotonic() - sent
+    assert grid.returncode == 130, output + errors
+    assert took < 30, f"the grid took {took:.0f} s to stop"
+    assert "Traceback" not in output + errors and "KeyboardInterrupt" not in output + errors, errors
+
+    started = [run_dir for run_dir in run_dirs if run_dir.exists()]  # a job's directories are made as it starts
+    assert started and all(rundir.read_result(run_dir) is None for run_dir in started)  # none done or failed
+    assert f"0 done, 0 failed, 0 skipped (already done), {runs} interrupted (rerun to finish them)" in output
+    lines = [line for line in output.splitlines() if line.startswith("interrupted ")]
+    assert len(lines) == runs  # one line per interrupted run
+    assert sum(line.endswith(": stopped while training") for line in lines) == len(started)
+    assert sum(line.endswith(": not started") for line in lines) == runs - len(started)
+    assert len({re.sub(r":.*", "", line) for line in lines}) == runs  # each run named once
+
+    rerun = cli_run(tmp_path, *budget)
+    output, _ = rerun.communicate(timeout=900)
+    assert rerun.returncode == 0, output
+    assert f"grid: {runs} runs: {runs} done, 0 failed, 0 skipped" in output
+    assert all(rundir.is_done(run_dir) for run_dir in run_dirs)
+
+
+@pytest.fixture
+def ctrl_c_handled():
+    """SIGINT handled as in a terminal's foreground job, also where the tests inherit it ignored."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_during_a_jobs_start_is_held_until_the_job_is_recorded(signum, ctrl_c_handled) -> None:
+    steps: list[str] = []
+    with pytest.raises(KeyboardInterrupt), interrupt.sigterm_as_interrupt():
+        with interrupt.interrupts_deferred():
+            os.kill(os.getpid(), signum)
+            time.sleep(0.1)  # the signal has arrived: Python runs handlers between bytecodes
+            steps.append("recorded")
+        steps.append("after the block")
+    assert steps == ["recorded"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handlers are back

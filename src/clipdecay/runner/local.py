@@ -11,13 +11,14 @@ import multiprocessing
 import multiprocessing.connection
 import os
 import signal
+import sys
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
 from clipdecay import rundir
-from clipdecay.runner.interrupt import raise_keyboard_interrupt, sigterm_as_interrupt
+from clipdecay.runner.interrupt import EXIT_INTERRUPTED, interrupt_once, interrupts_deferred, sigterm_as_interrupt
 from clipdecay.runner.jobs import Job, train_job
 from clipdecay.runner.pinning import pins_workers, worker_cores
 from clipdecay.runner.planning import prepare_job, start_order
@@ -65,14 +66,17 @@ def run_local(
         with sigterm_as_interrupt():
             while waiting or running:
                 while waiting and len(running) < workers:
-                    job, done_since = prepare_job(waiting.pop(0))
-                    progress.found_done(done_since, summary)
-                    if job is None:
-                        continue
-                    cores = free_cores.pop(0)
-                    process = context.Process(target=_local_worker, args=(job, gym_packages, cores), name=job.label)
-                    process.start()
-                    running[process.sentinel] = (process, job, cores)
+                    with interrupts_deferred():  # an interrupt finds the job waiting or running, not between
+                        job, done_since = prepare_job(waiting.pop(0))
+                        progress.found_done(done_since, summary)
+                        if job is None:
+                            continue
+                        cores = free_cores.pop(0)
+                        process = context.Process(
+                            target=_local_worker, args=(job, gym_packages, cores), name=job.label
+                        )
+                        process.start()
+                        running[process.sentinel] = (process, job, cores)
                 for sentinel in multiprocessing.connection.wait(list(running), timeout=1.0):
                     process, job, cores = running.pop(sentinel)
                     free_cores.append(cores)
@@ -83,39 +87,50 @@ def run_local(
     except KeyboardInterrupt:
         _stop_workers([process for process, _, _ in running.values()])
         for _, job, _ in running.values():
-            for run_dir in job.run_dirs:
-                (summary.done if rundir.is_done(run_dir) else summary.interrupted).append(run_dir)
-        summary.interrupted.extend(run_dir for job in waiting for run_dir in job.run_dirs)
+            progress.interrupted(job, summary, started=True)
+        for job in waiting:
+            progress.interrupted(job, summary, started=False)
 
 
 def _local_worker(job: Job, gym_packages: Sequence[str], cores: set[int] | None) -> None:
-    # Pinned first, before JAX is imported: XLA sizes its CPU thread pool from the cores the process
-    # may use, so a pinned jax worker computes on its own cores only (README, "Running a grid").
-    if cores is not None:
-        os.sched_setaffinity(0, cores)
     # Ctrl-C reaches the whole process group: the engine sees KeyboardInterrupt and leaves its run
     # incomplete. SIGTERM (sent by the driver when it stops) is turned into the same interrupt.
-    signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
-    train_job(job, gym_packages)
+    interrupt_once()
+    try:
+        # Pinned first, before JAX is imported: XLA sizes its CPU thread pool from the cores the
+        # process may use, so a pinned jax worker computes on its own cores only (README, "Running a
+        # grid").
+        if cores is not None:
+            os.sched_setaffinity(0, cores)
+        train_job(job, gym_packages)
+    except KeyboardInterrupt:
+        sys.exit(EXIT_INTERRUPTED)  # no traceback: the driver reports the interrupted runs
 
 
 def _record_dead_worker(job: Job, exitcode: int | None) -> None:
     """A worker that ended without ``result.json`` for a run died: say so in that run's result."""
     for run_dir in job.run_dirs:
         if rundir.read_result(run_dir) is None:
-            how = f"killed by signal {signal.Signals(-exitcode).name}" if exitcode and exitcode < 0 else None
-            ended = how or f"exit code {exitcode}"
+            if exitcode and exitcode < 0:
+                ended = f"killed by signal {signal.Signals(-exitcode).name}"
+            else:
+                ended = "interrupted" if exitcode == EXIT_INTERRUPTED else f"exit code {exitcode}"
             rundir.write_failed(run_dir, f"WorkerDied: the worker process ended ({ended}) before the run finished")
 
 
 def _stop_workers(processes: Sequence[Any], grace_seconds: float = 10.0) -> None:
-    """Interrupt the workers (they leave their runs incomplete), then kill what is still alive."""
+    """Interrupt the workers (they leave their runs incomplete), then kill what is still alive after
+    ``grace_seconds`` or at a second Ctrl-C."""
     for process in processes:
         if process.is_alive():
             process.terminate()  # SIGTERM -> KeyboardInterrupt in the worker
     deadline = time.time() + grace_seconds
+    try:
+        for process in processes:
+            process.join(max(deadline - time.time(), 0))
+    except KeyboardInterrupt:
+        pass  # asked again: wait no longer
     for process in processes:
-        process.join(max(deadline - time.time(), 0))
         if process.is_alive():
             process.kill()
             process.join()

@@ -89,7 +89,7 @@ class GridProgress:
         for spec, run_dir in zip(job.specs, job.run_dirs, strict=True):
             result = rundir.read_result(run_dir) or {}
             self.runs_finished += 1
-            label = f"{spec.env_id} {spec.schedule} seed {spec.seed}"
+            label = run_label(spec)
             if result.get("status") == "done":
                 summary.done.append(run_dir)
                 line = (
@@ -113,11 +113,21 @@ class GridProgress:
             self.runs_finished += 1
             self._finished_steps += spec.total_timesteps
             self._bar.write(
-                f"[{self.runs_finished}/{self.runs_total}] skipped {spec.env_id} {spec.schedule} seed {spec.seed}: "
+                f"[{self.runs_finished}/{self.runs_total}] skipped {run_label(spec)}: "
                 "done since the plan (another process on this directory), left as it is"
             )
             self.running(0)
             self._show_counts()
+
+    def interrupted(self, job: Job, summary: GridSummary, started: bool) -> None:
+        """Count the runs of a ``job`` that the grid's interrupt stopped (``started``) or kept from
+        starting, and print one line per run; a run of a started job that was done by then is done."""
+        for spec, run_dir in zip(job.specs, job.run_dirs, strict=True):
+            if started and rundir.is_done(run_dir):
+                summary.done.append(run_dir)
+                continue
+            summary.interrupted.append(run_dir)
+            self._bar.write(f"interrupted {run_label(spec)}: {'stopped while training' if started else 'not started'}")
 
     def _show_counts(self) -> None:
         self._bar.set_postfix_str(f"runs {self.runs_finished}/{self.runs_total}, failed {self.failures}")
@@ -128,6 +138,11 @@ class GridProgress:
 
     def close(self) -> None:
         self._bar.close()
+
+
+def run_label(spec: RunSpec) -> str:
+    """A run as its lines name it: ``CartPole-v1 linear seed 0``."""
+    return f"{spec.env_id} {spec.schedule} seed {spec.seed}"
 
 
 def format_metric(value: float | None) -> str:

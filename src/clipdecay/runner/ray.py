@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from clipdecay import rundir
-from clipdecay.runner.interrupt import sigterm_as_interrupt
+from clipdecay.runner.interrupt import interrupts_deferred, sigterm_as_interrupt
 from clipdecay.runner.jobs import Job, train_job
 from clipdecay.runner.planning import prepare_job, start_order
 from clipdecay.runner.progress import GridProgress, GridSummary
@@ -171,19 +171,23 @@ def run_ray(jobs: Sequence[Job], gym_packages: list[str], progress: GridProgress
     # on the driver's node, which the grid cannot outlive anyway; it takes no CPU from the runs
     here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=False)
     board = ray.remote(StepBoard).options(num_cpus=0, scheduling_strategy=here).remote()
+    waiting = list(enumerate(start_order(jobs)))  # (index in the grid, job) not yet submitted
     pending: dict[Any, tuple[int, Job]] = {}
+    reported: dict[int, int] = {}  # env steps of the jobs that have reported, by index
     try:
-        for index, planned in enumerate(start_order(jobs)):
-            job, done_since = prepare_job(planned)
-            progress.found_done(done_since, summary)
-            if job is None:
-                continue
-            cpus = max(spec.torch_threads for spec in job.specs)
-            ref = task.options(num_cpus=cpus, max_retries=RAY_MAX_RETRIES, retry_exceptions=False).remote(
-                job, gym_packages, StepReporter(board, index)
-            )
-            pending[ref] = (index, job)
         with sigterm_as_interrupt():
+            while waiting:
+                with interrupts_deferred():  # an interrupt finds the job waiting or submitted, not between
+                    index, planned = waiting.pop(0)
+                    job, done_since = prepare_job(planned)
+                    progress.found_done(done_since, summary)
+                    if job is None:
+                        continue
+                    cpus = max(spec.torch_threads for spec in job.specs)
+                    ref = task.options(num_cpus=cpus, max_retries=RAY_MAX_RETRIES, retry_exceptions=False).remote(
+                        job, gym_packages, StepReporter(board, index)
+                    )
+                    pending[ref] = (index, job)
             while pending:
                 ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
                 for ref in ready:
@@ -200,4 +204,7 @@ def run_ray(jobs: Sequence[Job], gym_packages: list[str], progress: GridProgress
     except KeyboardInterrupt:
         for ref in pending:
             ray.cancel(ref, force=True)
-        summary.interrupted.extend(run_dir for _, job in pending.values() for run_dir in job.run_dirs)
+        for index, job in pending.values():
+            progress.interrupted(job, summary, started=index in reported)
+        for _, job in waiting:
+            progress.interrupted(job, summary, started=False)
