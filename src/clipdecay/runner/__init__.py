@@ -22,8 +22,9 @@
    failures, steps/s and ETA from tqdm), one line per finished run with its headline metric, and a
    ``GridSummary``.
 
-Ctrl-C (or SIGTERM) stops the grid (``interrupt``): finished runs stay, interrupted ones are left
-without ``result.json`` and are redone by the next ``run``. Nothing is ever written into a finished run.
+Ctrl-C (or SIGTERM) stops the grid (``interrupt``) with one line per interrupted run and exit code
+130: finished runs stay, interrupted ones are left without ``result.json`` and are redone by the
+next ``run``. Nothing is ever written into a finished run.
 
 The modules import downward only: ``grid`` > ``local`` | ``ray`` > ``planning`` | ``progress`` >
 ``jobs`` | ``pinning`` | ``interrupt`` (import-linter contract in pyproject.toml).
