@@ -14,9 +14,9 @@ import pandas as pd
 import pytest
 from matplotlib import image as mpimg
 
+from analysis_inputs import write_run_dir, write_zoo_run, zoo_returns_in_time_order
 from clipdecay import cli, rundir
-from clipdecay.analysis.report import build_report, comparison_pairs
-from test_analysis import write_run_dir, write_zoo_run, zoo_returns_in_time_order
+from clipdecay.analysis.report import build_report
 
 # Per task and schedule, the return of every episode of seed k is base + k (so a run's metrics are
 # known exactly); paper-modern adds 10 to every return.
@@ -128,35 +128,6 @@ def test_differences_between_suites_per_task_and_schedule(hand_made) -> None:
     evaluations = differences[differences["metric"] == "eval_mean"]
     np.testing.assert_allclose(evaluations["difference"], 0.0)  # evaluations are the same in both suites
     assert not evaluations["distinguishable"].any()
-
-
-@pytest.mark.parametrize(
-    ("groups", "pairs"),
-    [
-        # the committed results: the arm on the jax engine, the engine on the paper arm
-        (
-            ["paper-modern/jax", "paper/jax", "paper/sb3"],
-            [("paper-modern/jax", "paper/jax"), ("paper/jax", "paper/sb3")],
-        ),
-        # both arms on both engines: two arm differences, two engine differences
-        (
-            ["paper-modern/jax", "paper-modern/sb3", "paper/jax", "paper/sb3"],
-            [
-                ("paper-modern/jax", "paper/jax"),
-                ("paper-modern/jax", "paper-modern/sb3"),
-                ("paper-modern/sb3", "paper/sb3"),
-                ("paper/jax", "paper/sb3"),
-            ],
-        ),
-        (["paper-modern/sb3", "paper/sb3"], [("paper-modern/sb3", "paper/sb3")]),
-        # no one-factor partner: against the reference group
-        (["paper-modern/jax", "paper/sb3"], [("paper-modern/jax", "paper/sb3")]),
-        (["mine/jax", "quick/sb3"], [("quick/sb3", "mine/jax")]),
-        (["paper/jax"], []),
-    ],
-)
-def test_comparison_pairs_differ_in_one_factor(groups, pairs) -> None:
-    assert comparison_pairs(groups) == pairs
 
 
 def test_excluded_runs_are_listed_with_their_reason(hand_made) -> None:

@@ -1,5 +1,6 @@
-"""Real rl-zoo log folders: the paper authors' 2020 runs, folders written by rl_zoo3 itself, and real
-TensorBoard event files; their schedules, clip-range curves, and SB3's own reading of their monitors."""
+"""clipdecay.analysis.zoo on rl-zoo log folders: hand-made ones with known answers, the paper authors' 2020
+runs, folders written by rl_zoo3 itself, and real TensorBoard event files; their schedules, clip-range
+curves, and SB3's own reading of their monitors."""
 
 from __future__ import annotations
 
@@ -19,11 +20,11 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import load_results
 
 import clipdecay
+from analysis_inputs import write_zoo_run, zoo_returns_in_time_order
 from clipdecay import cli
-from clipdecay.analysis import load, metrics
+from clipdecay.analysis import load, metrics, runs, zoo
 from clipdecay.analysis.table import PAPER_TASKS
 from clipdecay.schedules import ConstantClip, ExponentialClip, LinearClip
-from test_analysis import write_zoo_run
 
 # CI keeps a copy of the team's shared/ folder beside the clone
 AUTHORS_LOGS = Path(__file__).resolve().parents[1].parent / "shared" / "paper" / "authors-logs" / "ppo"
@@ -35,7 +36,94 @@ AUTHORS_SCHEDULES = {1: "constant", 2: "linear", 3: "exponential"}
 AUTHORS_TASKS = PAPER_TASKS  # the six tasks of the paper's Table 1
 
 
-def assert_metrics_equal_sb3s_reading(run: load.Run) -> None:
+# --- hand-made zoo folders ------------------------------------------------------------------------
+
+
+def test_zoo_folder_import_merges_monitors_in_time_order(tmp_path: Path) -> None:
+    logs = tmp_path / "logs" / "ppo"
+    evaluations = np.array([[10.0, 20.0], [30.0, 50.0]])
+    # rank 0 starts at 100 s, rank 1 at 101 s: absolute end times 101, 101.5, 103, 104, 106
+    folder = write_zoo_run(
+        logs,
+        "CartPole-v1",
+        1,
+        [(100.0, [(1.0, 10, 1.0), (3.0, 30, 3.0), (5.0, 50, 6.0)]), (101.0, [(2.0, 20, 0.5), (4.0, 40, 3.0)])],
+        evaluations=evaluations,
+    )
+    run = zoo.load_zoo_run(folder, tmp_path)
+    assert run.env_id == "CartPole-v1" and run.seed == 1 and run.schedule == "linear"
+    assert run.episodes["r"].tolist() == [1.0, 2.0, 3.0, 4.0, 5.0]
+    assert run.episodes["timestep"].tolist() == [10, 30, 60, 100, 150]
+    assert run.updates is None and any("no clip-fraction" in note for note in run.notes)
+    assert run.total_timesteps == 1000 and run.wall_seconds == pytest.approx(6.0)
+    np.testing.assert_array_equal(run.curve_grid[:3], [16.0, 32.0, 48.0])  # n_envs 2 x n_steps 8
+    values = metrics.run_metrics(run)
+    assert values["eval_mean"] == pytest.approx(27.5) and values["eval_last"] == pytest.approx(40.0)
+    direct = zoo_returns_in_time_order(folder)
+    assert values["mean_all"] == pytest.approx(direct.mean()) and values["last100"] == pytest.approx(
+        direct[-100:].mean()
+    )
+
+
+@pytest.mark.parametrize(
+    ("clip_range", "expected"),
+    [
+        (0.2, "constant"),
+        ("0.2", "constant"),
+        ("lin_0.2", "linear"),
+        ("linear_0.4", "linear"),
+        ("exp_0.2", "linear"),  # rl-zoo trains every '<name>_<x>' string as a linear schedule
+        ("constant_0.2", "linear"),
+        ("lin_1e-3", "linear"),
+        ("something", None),
+        (True, None),
+    ],
+)
+def test_schedule_from_zoo_clip_range(clip_range, expected) -> None:
+    assert zoo.schedule_from_zoo_clip_range(clip_range) == expected
+
+
+def test_zoo_schedule_from_mapping_then_config_then_folder(tmp_path: Path) -> None:
+    episodes = [(100.0, [(1.0, 10, 1.0)])]
+    write_zoo_run(tmp_path / "exponential" / "ppo", "Acrobot-v1", 1, episodes, clip_range=None)
+    write_zoo_run(tmp_path / "linear" / "ppo", "Acrobot-v1", 2, episodes, clip_range="0.2")
+    write_zoo_run(tmp_path / "ppo", "Acrobot-v1", 3, episodes, clip_range=None)
+    write_zoo_run(tmp_path / "ppo", "Acrobot-v1", 4, episodes, clip_range=None)
+    loaded = load.load_runs(tmp_path, schedule_labels={"Acrobot-v1_4": "linear"})
+    schedules = {run.seed: run.schedule for run in loaded.runs}
+    assert schedules == {1: "exponential", 2: "constant", 3: "unknown", 4: "linear"}
+    assert all(run.suite == zoo.ZOO_SUITE for run in loaded.runs)
+
+
+def test_zoo_config_refuses_other_python_tags(tmp_path: Path) -> None:
+    path = tmp_path / "config.yml"
+    path.write_text("!!python/object/apply:os.system ['echo no']\n")
+    with pytest.raises(Exception, match="python/object/apply:os.system"):
+        zoo.read_zoo_config(path)
+
+
+def test_zoo_folders_with_broken_files_are_unreadable(tmp_path: Path) -> None:
+    episodes = [(100.0, [(1.0, 10, 1.0)])]
+    bad_config = write_zoo_run(tmp_path, "Acrobot-v1", 1, episodes)
+    (bad_config / "Acrobot-v1" / "config.yml").write_text("clip_range: [unclosed\n")
+    bad_npz = write_zoo_run(tmp_path, "Acrobot-v1", 2, episodes)
+    (bad_npz / "evaluations.npz").write_bytes(b"not a zip")
+    no_header = write_zoo_run(tmp_path, "Acrobot-v1", 3, episodes)
+    (no_header / "0.monitor.csv").write_text("r,l,t\n1,10,1\n")
+    loaded = load.load_runs(tmp_path)
+    assert loaded.runs == []
+    assert {item.path.name: item.status for item in loaded.excluded} == {
+        "Acrobot-v1_1": "unreadable",
+        "Acrobot-v1_2": "unreadable",
+        "Acrobot-v1_3": "unreadable",
+    }
+    assert "monitor header" in next(item.reason for item in loaded.excluded if item.path == no_header)
+
+
+# --- real rl-zoo folders --------------------------------------------------------------------------
+
+
+def assert_metrics_equal_sb3s_reading(run: runs.Run) -> None:
     """mean_all and last100 of a loaded zoo run equal SB3's load_results reading of its monitors."""
     returns = load_results(str(run.path))["r"].to_numpy()
     values = metrics.run_metrics(run)
@@ -113,7 +201,7 @@ ZOO_2020_ARGS = """!!python/object/apply:collections.OrderedDict
 def test_rl_zoos_2020_yaml_reads_as_a_dict(tmp_path: Path) -> None:
     path = tmp_path / "args.yml"
     path.write_text(ZOO_2020_ARGS)
-    args = load.read_zoo_config(path)
+    args = zoo.read_zoo_config(path)
     assert args["gym_packages"] == [] and args["schedule"] == "lin" and args["n_timesteps"] == -1
     assert args["hyperparams"] == {"clip_range_initialvalue": 0.4, "n_timesteps": 2000000.0}
     assert args["policy_kwargs"].endswith("vf=[256, 256])] )")
@@ -128,7 +216,7 @@ PROGRESS = 1.0 - np.arange(1, 8) / 8
 @pytest.mark.parametrize("schedule", [ConstantClip(0.2), LinearClip(0.2), ExponentialClip(0.3), LinearClip(1e-3)])
 def test_fit_clip_schedule_names_the_schedule_and_its_initial_value(schedule) -> None:
     logged = np.array([schedule(p) for p in PROGRESS], dtype=np.float32)  # TensorBoard keeps float32
-    fitted = load.fit_clip_schedule(PROGRESS, logged)
+    fitted = zoo.fit_clip_schedule(PROGRESS, logged)
     assert type(fitted) is type(schedule) and fitted.initial == pytest.approx(schedule.initial, rel=1e-6)
 
 
@@ -141,7 +229,7 @@ def test_fit_clip_schedule_names_the_schedule_and_its_initial_value(schedule) ->
     ],
 )
 def test_fit_clip_schedule_is_none_when_no_single_schedule_fits(progress, logged) -> None:
-    assert load.fit_clip_schedule(progress, logged) is None
+    assert zoo.fit_clip_schedule(progress, logged) is None
 
 
 # --- real TensorBoard event files, written by SB3's logger -------------------------------------------
@@ -171,7 +259,7 @@ def test_tensorboard_log_named_in_args_gives_schedule_and_clip_curve(tmp_path: P
     steps = np.arange(32, 1009, 16)  # an update at t is logged at t + rollout; budget 1000
     logged = [(int(step), ExponentialClip(0.3)(1 - (step - 16) / 1000)) for step in steps]
     write_events(tmp_path / "tb" / "CartPole-v1" / "PPO_1", logged)
-    run = load.load_zoo_run(folder, tmp_path / "logs")
+    run = zoo.load_zoo_run(folder, tmp_path / "logs")
     assert run.schedule == "exponential"
     assert f"its {len(steps)} updates follow ExponentialClip(0.3, alpha=0.99)" in " ".join(run.notes)
     assert run.updates["timestep"].tolist() == (steps - 16).tolist()
@@ -180,7 +268,7 @@ def test_tensorboard_log_named_in_args_gives_schedule_and_clip_curve(tmp_path: P
 
     # a second TensorBoard run that started during this one: which is this run's is unknown
     write_events(tmp_path / "tb" / "CartPole-v1" / "PPO_2", [(32, 0.2), (48, 0.2)])
-    run = load.load_zoo_run(folder, tmp_path / "logs")
+    run = zoo.load_zoo_run(folder, tmp_path / "logs")
     assert run.updates is None and run.schedule == "linear"  # config.yml's lin_0.2
     assert any("2 event folders start during this run" in note for note in run.notes)
 

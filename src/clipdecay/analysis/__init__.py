@@ -1,4 +1,4 @@
-"""Analysis of clipdecay runs: load -> metrics -> stats -> Table 1, verdicts, figures, report.
+"""Analysis of clipdecay runs: load -> metrics -> stats -> comparisons -> claims -> build -> render.
 
 A small flat API of functions over runs, arrays and DataFrames (``docs/analysis.md``)::
 
@@ -10,11 +10,26 @@ A small flat API of functions over runs, arrays and DataFrames (``docs/analysis.
     analysis.build_report(Path("runs"), Path("runs/report"))
     analysis.build_report(Path("runs"), Path("out"), authors=Path("logs/ppo"), reference=Path("table1.csv"))
 
+The modules, each importing only from those below it (pyproject.toml's import-linter contracts):
+``report`` (``build_report``) > ``build`` (groups, sections, the document's contents) > ``render``
+(Markdown, HTML, CSV, LaTeX) and ``figures`` > ``document`` (the document model) and ``table``
+(Table 1's cells) > ``claims`` > ``comparisons`` (the report's comparison tables) > ``stats``
+(primitives) and ``metrics`` > ``load`` (run directories) > ``zoo`` (rl-zoo3 / SB3 logs) > ``runs``
+(the ``Run`` record).
+
 The analysis reads files only; it never imports an engine.
 """
 
 from clipdecay.analysis.claims import PAPER_CLAIMS, Claim, judge_claims
-from clipdecay.analysis.load import ExcludedRun, LoadedRuns, Run, load_run_dir, load_runs, load_zoo_run
+from clipdecay.analysis.comparisons import (
+    aggregate_estimates,
+    compare_schedules,
+    group_differences,
+    run_percentiles,
+    score_matrices,
+    summarize,
+)
+from clipdecay.analysis.load import load_run_dir, load_runs
 from clipdecay.analysis.metrics import (
     METRICS,
     curve_mean,
@@ -23,26 +38,12 @@ from clipdecay.analysis.metrics import (
     metrics_table,
     run_metrics,
 )
+from clipdecay.analysis.render import table1_latex, table1_markdown
 from clipdecay.analysis.report import FORMATS, build_report
-from clipdecay.analysis.stats import (
-    aggregate_estimates,
-    bootstrap_difference_ci,
-    bootstrap_mean_ci,
-    compare_schedules,
-    group_differences,
-    minmax_normalize,
-    run_percentiles,
-    score_matrices,
-    summarize,
-)
-from clipdecay.analysis.table import (
-    paper_table1,
-    read_table1_csv,
-    reference_check,
-    table1_cells,
-    table1_latex,
-    table1_markdown,
-)
+from clipdecay.analysis.runs import ExcludedRun, LoadedRuns, Run
+from clipdecay.analysis.stats import bootstrap_difference_ci, bootstrap_mean_ci, minmax_normalize
+from clipdecay.analysis.table import paper_table1, read_table1_csv, reference_check, table1_cells
+from clipdecay.analysis.zoo import load_zoo_run
 
 __all__ = [
     "PAPER_CLAIMS",

@@ -1,7 +1,7 @@
 """The paper's claims about Table 1, and a verdict on each from our runs (``docs/analysis.md``).
 
 A claim that a schedule X is best on a task is judged from the 95% bootstrap interval of the
-difference of means, X minus each other schedule (``stats.compare_schedules``): *supported* when
+difference of means, X minus each other schedule (``comparisons.compare_schedules``): *supported* when
 every such interval lies above 0, *contradicted* when one lies entirely below 0 (X is worse than
 that schedule), otherwise *not distinguishable*. rliable's probability of improvement of X over
 each other schedule, with its interval, stands beside the verdict. Fewer than two seeds give no
@@ -17,17 +17,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
+from clipdecay.analysis.comparisons import BASELINE, MIN_SEEDS_FOR_VERDICT, aggregate_estimates, compare_schedules
 from clipdecay.analysis.metrics import ALL_TRAINING, LAST_100, METRICS
-from clipdecay.analysis.stats import (
-    AGGREGATE_REPS,
-    BASELINE,
-    BOOTSTRAP_REPS,
-    DEFAULT_SEED,
-    MIN_SEEDS_FOR_VERDICT,
-    aggregate_estimates,
-    compare_schedules,
-    intervals_overlap,
-)
+from clipdecay.analysis.stats import AGGREGATE_REPS, BOOTSTRAP_REPS, DEFAULT_SEED, intervals_overlap
 
 CLASSIC_CONTROL = ("CartPole-v1", "Pendulum-v0", "Acrobot-v1")
 PYBULLET = ("HopperBulletEnv-v0", "Walker2DBulletEnv-v0", "HalfCheetahBulletEnv-v0")
@@ -183,7 +175,7 @@ def readings_of(paper_metric: str) -> tuple[str, ...]:
 def describe_cell(row: pd.Series) -> str:
     """``linear 435.1 [420.3, 449.8] n=5``: a schedule's mean, interval and seed count.
 
-    :param row: a ``stats.summarize`` row.
+    :param row: a ``comparisons.summarize`` row.
     """
     interval = "no interval" if np.isnan(row["ci_low"]) else f"[{row['ci_low']:.1f}, {row['ci_high']:.1f}]"
     return f"{row['schedule']} {row['mean']:.1f} {interval} n={int(row['n'])}"
@@ -193,7 +185,7 @@ def describe_comparison(row: pd.Series) -> tuple[str, str]:
     """``linear − constant +5.0 [+2.0, +8.0]`` and ``P(linear > constant) 0.89 [0.56, 1.00]``:
     a difference of means and a probability of improvement, each with its interval.
 
-    :param row: a ``stats.compare_schedules`` row.
+    :param row: a ``comparisons.compare_schedules`` row.
     """
     if np.isnan(row["ci_low"]):
         difference, improvement = "no interval", "no interval"
@@ -214,8 +206,8 @@ def judge_best(cells: pd.DataFrame, comparisons: pd.DataFrame, schedule: str) ->
     interval lies below 0 (``schedule`` is worse than that one); otherwise not distinguishable.
     Intervals are closed: one that reaches 0 contains it.
 
-    :param cells: ``stats.summarize`` rows of one group, task and metric (one per schedule).
-    :param comparisons: ``stats.compare_schedules`` rows of ``schedule`` against the others of
+    :param cells: ``comparisons.summarize`` rows of one group, task and metric (one per schedule).
+    :param comparisons: ``comparisons.compare_schedules`` rows of ``schedule`` against the others of
         ``cells`` on the same task and metric.
     :param schedule: the schedule claimed best.
     """
@@ -248,7 +240,7 @@ def judge_equal(cells: pd.DataFrame, target: float | None) -> Verdict:
 
     Supported when every pair of intervals overlaps and each contains ``target``.
 
-    :param cells: ``stats.summarize`` rows of one group, task and metric.
+    :param cells: ``comparisons.summarize`` rows of one group, task and metric.
     :param target: the value every schedule is claimed to reach, or None.
     """
     cells = _in_schedule_order(cells)
@@ -266,7 +258,7 @@ def judge_equal(cells: pd.DataFrame, target: float | None) -> Verdict:
 def judge_improvement(row: pd.Series | None) -> Verdict:
     """Verdict on "P(schedule > constant) > 0.5" across tasks from an aggregate-estimate row.
 
-    :param row: a ``stats.aggregate_estimates`` row of statistic ``probability_of_improvement``,
+    :param row: a ``comparisons.aggregate_estimates`` row of statistic ``probability_of_improvement``,
         or None when it could not be computed.
     """
     if row is None:
@@ -307,7 +299,7 @@ def judge_claims(
 ) -> pd.DataFrame:
     """One verdict per claim, task (or task set) and reading, for one group's runs.
 
-    :param summary: ``stats.summarize`` rows of one group.
+    :param summary: ``comparisons.summarize`` rows of one group.
     :param runs_table: the group's runs (``metrics.metrics_table`` rows), whose seeds the
         difference intervals of ``best`` claims resample.
     :param improvement: for ``improves`` claims, the probability-of-improvement row per
@@ -391,7 +383,7 @@ def improvement_estimates(
     :param claims: the claims considered (the paper's, by default).
     :param aggregate_reps: resamples of rliable's stratified bootstrap.
     :param seed: seed of the bootstrap.
-    :returns: the estimate's row (``stats.AGGREGATE_COLUMNS``) per (claim id, schedule); None where the
+    :returns: the estimate's row (``comparisons.AGGREGATE_COLUMNS``) per (claim id, schedule); None where the
         schedule has no runs.
     """
     improvement: dict[tuple[str, str], pd.Series | None] = {}

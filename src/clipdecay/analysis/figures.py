@@ -7,7 +7,7 @@
 * ``clipping_figure``: per task, clip fraction and clip range against the fraction of training
   done (the paper's Fig. 2); only runs with ``updates.csv``.
 * ``iqm_figure`` and ``improvement_figure``: rliable's interval-estimate and
-  probability-of-improvement plots of ``stats.aggregate_estimates``.
+  probability-of-improvement plots of ``comparisons.aggregate_estimates``.
 * ``authors_figure``: one task, one panel per schedule: our mean last-100 curve with its band and
   the paper authors' single run on top.
 
@@ -31,8 +31,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from rliable import plot_utils
 
-from clipdecay.analysis.load import Run
 from clipdecay.analysis.metrics import metric
+from clipdecay.analysis.runs import Run
 from clipdecay.analysis.stats import columnwise_mean_ci
 from clipdecay.analysis.table import schedule_order, task_order
 
@@ -208,7 +208,7 @@ def clipping_figure(runs: Sequence[Run], title: str, points: int = GRID_POINTS) 
 def iqm_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
     """rliable's interval-estimate plot of the IQM of normalized scores, one panel per metric.
 
-    :param aggregates: ``stats.aggregate_estimates`` rows of one group (all metrics).
+    :param aggregates: ``comparisons.aggregate_estimates`` rows of one group (all metrics).
     :param title: the figure title.
     """
     iqm = aggregates[aggregates["statistic"] == "iqm"]
@@ -248,7 +248,7 @@ def iqm_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
 def improvement_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
     """rliable's probability-of-improvement plot, one panel per metric: P(schedule > constant).
 
-    :param aggregates: ``stats.aggregate_estimates`` rows of one group (all metrics).
+    :param aggregates: ``comparisons.aggregate_estimates`` rows of one group (all metrics).
     :param title: the figure title.
     """
     poi = aggregates[aggregates["statistic"] == "probability_of_improvement"]

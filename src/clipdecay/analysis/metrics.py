@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from clipdecay.analysis.load import Run
+from clipdecay.analysis.runs import Run
 from clipdecay.rundir import last_episodes_mean_at as last_episodes_mean_at  # re-exported, see above
 
 

@@ -1,8 +1,8 @@
-"""Table 1 beside the paper's: rows metric x schedule, columns tasks (Markdown, LaTeX, HTML, CSV).
+"""Table 1 beside the paper's: rows metric x schedule, columns tasks (rendered by ``render``).
 
 Each cell holds our mean over seeds, its 95% bootstrap interval and n, and the paper's value for
-the paper column that the metric reads. The best schedule per metric and task is bold, as in the
-paper (ties: all of them), and so is the paper's best.
+the paper column that the metric reads. The best schedule per metric and task is marked (``best``,
+bold when rendered), as in the paper (ties: all of them), and so is the paper's best.
 
 ``read_table1_csv`` and ``reference_check`` compare a rerun's means with the intervals of a
 committed ``table1.csv`` (``clipdecay report --reference``).
@@ -10,8 +10,7 @@ committed ``table1.csv`` (``clipdecay report --reference``).
 
 from __future__ import annotations
 
-import html
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 
@@ -87,7 +86,7 @@ def table1_cells(summary: pd.DataFrame, paper: pd.DataFrame | None = None) -> pd
     """Table 1 of one group as rows of ``CELL_COLUMNS``: our summary joined with the paper's value
     of the column each metric reads; ``best`` and ``paper_best`` mark the bold cells.
 
-    :param summary: ``stats.summarize`` rows of one group.
+    :param summary: ``comparisons.summarize`` rows of one group.
     :param paper: the paper's table in long form (``paper_table1()`` when None).
     """
     paper = paper_table1() if paper is None else paper
@@ -116,130 +115,6 @@ def table1_cells(summary: pd.DataFrame, paper: pd.DataFrame | None = None) -> pd
         ),
     )
     return cells[list(CELL_COLUMNS)].reset_index(drop=True)
-
-
-def _ours_text(cell: pd.Series) -> str:
-    interval = "" if np.isnan(cell["ci_low"]) else f" [{cell['ci_low']:.1f}, {cell['ci_high']:.1f}]"
-    return f"{cell['mean']:.1f}{interval} n={int(cell['n'])}"
-
-
-def _paper_text(cell: pd.Series) -> str:
-    return "—" if pd.isna(cell["paper_value"]) else f"{cell['paper_value']:.2f}"
-
-
-def _rendered_rows(
-    cells: pd.DataFrame, render_cell: Callable[[str, str, str, pd.Series], str], empty: str
-) -> tuple[list[str], list[tuple[str, str, list[str]]]]:
-    """The tasks, and per Table 1 row its reading label, schedule and one rendered entry per task.
-
-    :param cells: ``table1_cells`` rows of one group.
-    :param render_cell: ``(our mean, its interval and n, the paper's value, cell) -> entry``, the
-        three texts plain; the format adds its markup (bold where ``cell["best"]`` or
-        ``cell["paper_best"]``) and escaping.
-    :param empty: the entry of a task without a cell in that row.
-    """
-    tasks = task_order(cells["env_id"].unique())
-    lookup = {(c["metric"], c["schedule"], c["env_id"]): c for _, c in cells.iterrows()}
-    rows = []
-    for name, schedule in dict.fromkeys(zip(cells["metric"], cells["schedule"], strict=True)):
-        entries = []
-        for task in tasks:
-            cell = lookup.get((name, schedule, task))
-            if cell is None:
-                entries.append(empty)
-                continue
-            mean = f"{cell['mean']:.1f}"
-            entries.append(render_cell(mean, _ours_text(cell)[len(mean) :], _paper_text(cell), cell))
-        rows.append((metric(name).label, schedule, entries))
-    return tasks, rows
-
-
-def table1_markdown(cells: pd.DataFrame) -> str:
-    """Table 1 as a Markdown table: ``ours [CI] n=k · paper value``, bold where best.
-
-    :param cells: ``table1_cells`` rows of one group.
-    """
-
-    def render(mean: str, rest: str, paper: str, cell: pd.Series) -> str:
-        mean = f"**{mean}**" if cell["best"] else mean
-        paper = f"**{paper}**" if cell["paper_best"] else paper
-        return f"{mean}{rest} · paper {paper}"
-
-    tasks, rows = _rendered_rows(cells, render, "")
-    lines = ["| reading | schedule | " + " | ".join(tasks) + " |", "|---|---|" + "---|" * len(tasks)]
-    lines += [f"| {label} | {schedule} | " + " | ".join(entries) + " |" for label, schedule, entries in rows]
-    return "\n".join(lines) + "\n"
-
-
-def _tex(text: str) -> str:
-    replacements = {
-        "\\": r"\textbackslash{}",
-        "&": r"\&",
-        "%": r"\%",
-        "$": r"\$",
-        "#": r"\#",
-        "_": r"\_",
-        "{": r"\{",
-        "}": r"\}",
-        "~": r"\textasciitilde{}",
-        "^": r"\textasciicircum{}",
-    }
-    return "".join(replacements.get(char, char) for char in text)
-
-
-def table1_latex(cells: pd.DataFrame, caption: str) -> str:
-    """Table 1 as a LaTeX ``table`` (booktabs-free ``tabular``): ours, interval and n over the
-    paper's value in each cell, ``\\textbf`` where best.
-
-    :param cells: ``table1_cells`` rows of one group.
-    :param caption: the table caption (escaped here).
-    """
-
-    def render(mean: str, rest: str, paper: str, cell: pd.Series) -> str:
-        mean = rf"\textbf{{{mean}}}" if cell["best"] else mean
-        paper = paper.replace("—", "--")
-        paper = rf"\textbf{{{paper}}}" if cell["paper_best"] else paper
-        return rf"\shortstack{{{mean}{_tex(rest)}\\ paper {paper}}}"
-
-    tasks, rows = _rendered_rows(cells, render, "")
-    lines = [
-        r"\begin{table*}[!tb]",
-        r"\centering",
-        rf"\caption{{{_tex(caption)}}}",
-        r"\begin{tabular}{|l|l|" + "c|" * len(tasks) + "}",
-        r"\hline",
-        r"\textbf{Reading} & \textbf{Schedule} & " + " & ".join(rf"\textbf{{{_tex(t)}}}" for t in tasks) + r" \\",
-        r"\hline",
-    ]
-    lines += [
-        f"{_tex(label)} & {_tex(schedule)} & " + " & ".join(entries) + r" \\ \hline"
-        for label, schedule, entries in rows
-    ]
-    lines += [r"\end{tabular}", r"\end{table*}"]
-    return "\n".join(lines) + "\n"
-
-
-def table1_html(cells: pd.DataFrame) -> str:
-    """Table 1 as an HTML ``<table class="table1">``, ``<b>`` where best.
-
-    :param cells: ``table1_cells`` rows of one group.
-    """
-
-    def render(mean: str, rest: str, paper: str, cell: pd.Series) -> str:
-        mean = f"<b>{mean}</b>" if cell["best"] else mean
-        paper = f"<b>{html.escape(paper)}</b>" if cell["paper_best"] else html.escape(paper)
-        return f'<td>{mean}{html.escape(rest)}<br><span class="paper">paper {paper}</span></td>'
-
-    tasks, rows = _rendered_rows(cells, render, "<td></td>")
-    head = "".join(f"<th>{html.escape(t)}</th>" for t in tasks)
-    body = [
-        f"<tr><th>{html.escape(label)}</th><th>{html.escape(schedule)}</th>{''.join(entries)}</tr>"
-        for label, schedule, entries in rows
-    ]
-    return (
-        f'<table class="table1"><thead><tr><th>reading</th><th>schedule</th>{head}</tr></thead>'
-        f"<tbody>{''.join(body)}</tbody></table>"
-    )
 
 
 # --- checking a rerun against a reference table1.csv ---------------------------------------------
