@@ -29,7 +29,7 @@ def test_score_matrices_keep_common_tasks_and_the_smallest_seed_count() -> None:
     np.testing.assert_array_equal(scores["linear"], [[4.0], [5.0]])
 
 
-def test_probability_of_improvement_and_iqm_with_rliable() -> None:
+def test_aggregate_estimates_give_the_probability_of_improvement_and_iqm_across_tasks() -> None:
     rows = []
     for task, offset in (("A", 0.0), ("B", 100.0)):
         for seed in range(3):

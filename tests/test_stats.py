@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.stats
 
 from clipdecay.analysis import stats
 
@@ -45,13 +46,60 @@ def test_minmax_normalize_spans_each_task_and_ties_to_one_half() -> None:
     assert bounds.to_dict("list") == {"env_id": ["A", "B"], "low": [0.0, 500.0], "high": [20.0, 500.0]}
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_fast_aggregates_equal_rliables(seed: int) -> None:
-    from rliable import metrics as rly_metrics
+def test_interquartile_mean_of_one_to_eight_is_the_mean_of_three_to_six() -> None:
+    assert stats.interquartile_mean(np.arange(1.0, 9.0)) == 4.5  # a quarter (2 values) cut off each end
+    assert stats.interquartile_mean(np.array([[1.0, 100.0], [2.0, 3.0]])) == 2.5  # all runs and tasks pooled
+    assert stats.interquartile_mean(np.array([5.0, 1.0, 9.0])) == 5.0  # 0.75 values per end: none cut
 
+
+def test_probability_of_improvement_counts_a_tie_one_half() -> None:
+    # X = {1, 2}, Y = {1, 0}: of the 4 pairs, (1, 1) ties and the other 3 are won by X
+    assert stats.probability_of_improvement(np.array([[1.0], [2.0]]), np.array([[1.0], [0.0]])) == 3.5 / 4
+    # averaged over tasks: X wins every pair on the first task and none on the second
+    x, y = np.array([[5.0, 0.0], [6.0, 1.0]]), np.array([[1.0, 7.0], [2.0, 8.0]])
+    assert stats.probability_of_improvement(x, y) == 0.5
+    assert stats.probability_of_improvement(y, x) == 0.5
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_probability_of_improvement_is_mann_whitney_u_over_nm_and_iqm_is_scipys_trim_mean(seed: int) -> None:
     rng = np.random.default_rng(seed)
     x = rng.integers(0, 4, size=(5, 3)).astype(float)  # small integers: many ties
     y = rng.integers(0, 4, size=(4, 3)).astype(float)
-    assert stats.probability_of_improvement(x, y) == pytest.approx(rly_metrics.probability_of_improvement(x, y))
+    per_task = [scipy.stats.mannwhitneyu(x[:, task], y[:, task]).statistic / (5 * 4) for task in range(3)]
+    assert stats.probability_of_improvement(x, y) == pytest.approx(np.mean(per_task))
     assert stats.probability_of_improvement(x, x) == pytest.approx(0.5)
-    assert stats.interquartile_mean(x) == pytest.approx(rly_metrics.aggregate_iqm(x))
+    assert stats.interquartile_mean(x) == pytest.approx(scipy.stats.trim_mean(x.ravel(), 0.25))
+
+
+def test_stratified_resample_draws_runs_within_each_task() -> None:
+    scores = np.array([[0.0, 10.0], [1.0, 11.0], [2.0, 12.0]])
+    rng = np.random.RandomState(0)
+    draws = [stats.stratified_resample(scores, rng) for _ in range(50)]
+    assert all(draw.shape == (3, 2) for draw in draws)
+    assert all(set(draw[:, 0]) <= {0.0, 1.0, 2.0} and set(draw[:, 1]) <= {10.0, 11.0, 12.0} for draw in draws)
+    assert any(len(set(draw[:, 0])) < 3 for draw in draws)  # with replacement
+    assert any((draw[:, 1] - draw[:, 0] != 10.0).any() for draw in draws)  # each task's runs drawn apart
+
+
+def _mean_per_resample(stacked: np.ndarray) -> np.ndarray:
+    return stacked.mean(axis=(-2, -1))
+
+
+def test_stratified_bootstrap_ci_on_tiny_inputs() -> None:
+    rng = np.random.RandomState(0)
+    # two runs 0 and 1: resampled means 0, 0.5, 1 with mass 1/4, 1/2, 1/4, so the 95% interval is [0, 1]
+    assert stats.stratified_bootstrap_ci([np.array([[0.0], [1.0]])], _mean_per_resample, rng) == (0.0, 1.0)
+    # X always beats Y, whichever runs are drawn: a point interval at 1
+    x, y = np.array([[5.0], [6.0]]), np.array([[1.0], [2.0], [3.0]])
+    assert stats.stratified_bootstrap_ci([x, y], stats.probability_of_improvement, rng, reps=200) == (1.0, 1.0)
+
+
+def test_interval_estimates_are_seeded_and_give_the_point_estimate() -> None:
+    sets = {"a": (np.arange(8.0).reshape(4, 2),), "b": (np.array([[0.0, 3.0], [1.0, 9.0], [4.0, 4.0]]),)}
+    first = stats.interval_estimates(sets, stats.interquartile_mean, reps=300, seed=5)
+    assert first == stats.interval_estimates(sets, stats.interquartile_mean, reps=300, seed=5)
+    assert first != stats.interval_estimates(sets, stats.interquartile_mean, reps=300, seed=6)
+    assert list(first) == ["a", "b"] and first["a"][0] == 3.5  # IQM of 0..7: the mean of 2..5
+    for estimate, low, high in first.values():
+        assert low <= estimate <= high

@@ -24,6 +24,7 @@ from clipdecay.analysis.comparisons import (
     AGGREGATE_COLUMNS,
     BASELINE,
     BOUND_COLUMNS,
+    DIFFERENCE_COLUMNS,
     PERCENTILE_COLUMNS,
     VERSUS_BASELINE_COLUMNS,
     aggregate_estimates,
@@ -61,14 +62,14 @@ VERDICT_NOTE = (
     "A claim that a schedule X is best is judged from the 95% two-sample percentile bootstrap interval of "
     "the difference of means, X minus each other schedule (each schedule's seeds resampled independently): "
     "supported when every difference's interval lies above 0, contradicted when one lies below 0 (X is worse "
-    "than that schedule), otherwise not distinguishable. Beside it, rliable's probability of improvement "
+    "than that schedule), otherwise not distinguishable. Beside it, the probability of improvement "
     "P(X > Y), the chance that a seed of X beats a seed of Y on that task (ties one half), with its 95% "
     "bootstrap interval. With fewer than 2 seeds there is no interval (not testable). Claims on tasks "
     "without runs are not listed."
 )
 VERSUS_BASELINE_NOTE = (
     f"Every schedule against {BASELINE}, per task and reading: the difference of means (schedule − {BASELINE}) "
-    "with its 95% two-sample percentile bootstrap interval, and rliable's probability of improvement "
+    "with its 95% two-sample percentile bootstrap interval, and the probability of improvement "
     f"P(schedule > {BASELINE}), the chance that a seed of the schedule beats a seed of {BASELINE} (ties one "
     "half), with its 95% bootstrap interval. ▲ marks a difference whose interval lies above 0 (better than "
     f"{BASELINE}), ▼ one below 0 (worse); versus_constant.csv has the numbers."
@@ -220,15 +221,11 @@ def analyze(
         group_runs = [run for run in loaded.runs if run.group == group]
         analyses.append(analyze_group(group_runs, runs_table[runs_table["group"] == group], seed, reps, aggregate_reps))
     groups = [analysis.group for analysis in analyses]
-    differences = pd.DataFrame()
-    if len(groups) > 1:
-        differences = pd.concat(
-            [
-                group_differences(runs_table, group, versus, reps=reps, seed=seed)
-                for group, versus in comparison_pairs(groups)
-            ],
-            ignore_index=True,
-        )
+    pairs = comparison_pairs(groups)
+    differences = _concat(
+        [group_differences(runs_table, group, versus, reps=reps, seed=seed) for group, versus in pairs],
+        DIFFERENCE_COLUMNS,
+    )
     if authors is not None:
         authors_table = metrics_table(authors.runs)
         for analysis in analyses:
@@ -330,12 +327,10 @@ FIGURE_CAPTIONS = {
         "Clip fraction (SB3's train/clip_fraction) and clip range per update against the fraction of training done, "
         "mean over seeds with a 95% band (the paper's Fig. 2)."
     ),
-    "iqm": (
-        "IQM across tasks and seeds of min-max normalized scores, with 95% stratified bootstrap intervals (rliable)."
-    ),
+    "iqm": ("IQM across tasks and seeds of min-max normalized scores, with 95% stratified bootstrap intervals."),
     "improvement": (
         "Probability that a run of a schedule beats a run of constant on a task, averaged over tasks, with 95% "
-        "stratified bootstrap intervals (rliable)."
+        "stratified bootstrap intervals."
     ),
 }
 SUMMARIZED_NOTE = (

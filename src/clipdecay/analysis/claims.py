@@ -3,7 +3,7 @@
 A claim that a schedule X is best on a task is judged from the 95% bootstrap interval of the
 difference of means, X minus each other schedule (``comparisons.compare_schedules``): *supported* when
 every such interval lies above 0, *contradicted* when one lies entirely below 0 (X is worse than
-that schedule), otherwise *not distinguishable*. rliable's probability of improvement of X over
+that schedule), otherwise *not distinguishable*. The probability of improvement of X over
 each other schedule, with its interval, stands beside the verdict. Fewer than two seeds give no
 interval: *not testable*. Claims about the "entire training" column are judged under each of its
 readings.
@@ -375,13 +375,13 @@ def improvement_estimates(
     aggregate_reps: int = AGGREGATE_REPS,
     seed: int = DEFAULT_SEED,
 ) -> dict[tuple[str, str], pd.Series | None]:
-    """For each ``improves`` claim with a task in ``runs_table``, rliable's probability that a run of
+    """For each ``improves`` claim with a task in ``runs_table``, the probability that a run of
     each of its schedules beats one of constant over the last 100 episodes, on the claim's tasks: the
     ``improvement`` argument of ``judge_claims``.
 
     :param runs_table: one group's runs (``metrics.metrics_table`` rows).
     :param claims: the claims considered (the paper's, by default).
-    :param aggregate_reps: resamples of rliable's stratified bootstrap.
+    :param aggregate_reps: resamples of the stratified bootstrap (``stats.interval_estimates``).
     :param seed: seed of the bootstrap.
     :returns: the estimate's row (``comparisons.AGGREGATE_COLUMNS``) per (claim id, schedule); None where the
         schedule has no runs.

@@ -28,9 +28,9 @@ from clipdecay.analysis.stats import (
     bootstrap_mean_ci,
     improvement_intervals,
     interquartile_mean,
+    interval_estimates,
     minmax_normalize,
     probability_of_improvement,
-    seeded_interval_estimates,
 )
 
 BASELINE = "constant"
@@ -89,12 +89,12 @@ def summarize(
 def score_matrices(
     runs_table: pd.DataFrame, metric: str, schedules: Sequence[str]
 ) -> tuple[dict[str, np.ndarray], list[str], int]:
-    """Scores per schedule as rliable wants them: arrays of shape (runs, tasks), the same tasks and
-    run count for every schedule.
+    """Scores per schedule as the stratified bootstrap takes them: arrays of shape (runs, tasks), the
+    same tasks and run count for every schedule.
 
     Tasks where a schedule has no reading are dropped; every (task, schedule) keeps its first
-    ``n`` runs in order of seed, ``n`` the smallest count over them (runs are not paired: rliable
-    resamples each schedule's runs independently).
+    ``n`` runs in order of seed, ``n`` the smallest count over them (runs are not paired: the
+    bootstrap resamples each schedule's runs independently).
 
     :param runs_table: the runs of one group (``metrics.metrics_table`` rows).
     :param metric: the metric column.
@@ -146,7 +146,8 @@ def aggregate_estimates(
     seed: int = DEFAULT_SEED,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """IQM of min-max normalized scores per schedule, and probability of improvement of each other
-    schedule over ``baseline``, across the tasks of one group, with rliable's stratified bootstrap.
+    schedule over ``baseline``, across the tasks of one group, with stratified bootstrap intervals
+    (``stats.interval_estimates``).
 
     :param runs_table: the runs of one group.
     :param metric: the metric column.
@@ -165,19 +166,20 @@ def aggregate_estimates(
     normalized, bounds = minmax_normalize(scores, tasks)
     common = {"group": group, "metric": metric, "n_runs_per_task": n_runs, "tasks": ", ".join(tasks)}
     rows = []
-    iqm_points, iqm_intervals = seeded_interval_estimates(
-        normalized, lambda x: np.array([interquartile_mean(x)]), reps, confidence, seed
+    iqm = interval_estimates(
+        {schedule: (normalized[schedule],) for schedule in schedules}, interquartile_mean, reps, confidence, seed
     )
     for schedule in schedules:
+        estimate, low, high = iqm[schedule]
         rows.append(
             {
                 **common,
                 "statistic": "iqm",
                 "schedule": schedule,
                 "versus": "",
-                "estimate": float(iqm_points[schedule][0]),
-                "ci_low": float(iqm_intervals[schedule][0, 0]),
-                "ci_high": float(iqm_intervals[schedule][1, 0]),
+                "estimate": estimate,
+                "ci_low": low,
+                "ci_high": high,
             }
         )
     if baseline in schedules:
@@ -291,7 +293,7 @@ def compare_schedules(
 
     Per other schedule: ``difference``, mean(schedule) - mean(other), with its 95% two-sample
     percentile bootstrap interval (``bootstrap_difference_ci``: ``reps`` resamples, seeded); and
-    ``improvement``, rliable's probability of improvement P(a seed of schedule beats a seed of the
+    ``improvement``, the probability of improvement P(a seed of schedule beats a seed of the
     other, ties one half) with its stratified bootstrap interval (``improvement_intervals``:
     ``aggregate_reps`` resamples). Intervals are NaN when either side has fewer than 2 seeds.
 

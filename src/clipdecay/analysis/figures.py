@@ -6,14 +6,14 @@
   grid point: a step function at update resolution (``Run.last100_at``).
 * ``clipping_figure``: per task, clip fraction and clip range against the fraction of training
   done (the paper's Fig. 2); only runs with ``updates.csv``.
-* ``iqm_figure`` and ``improvement_figure``: rliable's interval-estimate and
-  probability-of-improvement plots of ``comparisons.aggregate_estimates``.
+* ``iqm_figure`` and ``improvement_figure``: the interval estimates of the IQM and of the
+  probability of improvement (``comparisons.aggregate_estimates``), drawn as rliable draws them: a
+  bar per interval, a tick at the point estimate.
 * ``authors_figure``: one task, one panel per schedule: our mean last-100 curve with its band and
   the paper authors' single run on top.
 
 ``save_figure`` writes PNG and SVG. Figures are ``matplotlib.figure.Figure`` objects bound to the Agg
-canvas, so no GUI backend is touched and importing this module changes no global backend; rliable's
-interval plot, which needs pyplot, is drawn with interactive mode off and closed after saving.
+canvas, so no GUI backend is touched and importing this module changes no global backend.
 """
 
 from __future__ import annotations
@@ -23,13 +23,11 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import matplotlib
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from rliable import plot_utils
 
 from clipdecay.analysis.metrics import metric
 from clipdecay.analysis.runs import Run
@@ -205,8 +203,26 @@ def clipping_figure(runs: Sequence[Run], title: str, points: int = GRID_POINTS) 
     return fig
 
 
+def _interval_rows(
+    ax: Axes, estimates: Sequence[float], lows: Sequence[float], highs: Sequence[float], colors: Sequence[str]
+) -> None:
+    """One row per estimate, the first on top: its interval as a bar, its point estimate as a black tick."""
+    height = 0.6
+    for row, (estimate, low, high, color) in enumerate(zip(estimates, lows, highs, colors, strict=True)):
+        ax.barh(row, high - low, height=height, left=low, color=color, alpha=0.75)
+        ax.vlines(estimate, row - height / 2, row + height / 2, color="k", alpha=0.6, linewidth=1.5)
+    ax.set_ylim(len(estimates) - 0.5, -0.5)
+    ax.set_yticks(range(len(estimates)))
+    ax.set_xlim(0, 1)
+    ax.grid(axis="x", alpha=0.3)
+    ax.set_axisbelow(True)
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(False)
+
+
 def iqm_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
-    """rliable's interval-estimate plot of the IQM of normalized scores, one panel per metric.
+    """Interval estimates of the IQM of normalized scores: one panel per metric, one row per
+    schedule with its 95% stratified bootstrap interval (bar) and point estimate (tick).
 
     :param aggregates: ``comparisons.aggregate_estimates`` rows of one group (all metrics).
     :param title: the figure title.
@@ -218,35 +234,25 @@ def iqm_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
     ]
     if not metric_names or not schedules:
         return None
-    points, intervals = {}, {}
-    for schedule in schedules:
-        rows = iqm[iqm["schedule"] == schedule].set_index("metric").loc[metric_names]
-        points[schedule] = rows["estimate"].to_numpy()
-        intervals[schedule] = rows[["ci_low", "ci_high"]].to_numpy().T
-    with plt.ioff():
-        fig, _ = plot_utils.plot_interval_estimates(
-            points,
-            intervals,
-            metric_names=[metric(name).label.replace(": ", ":\n") for name in metric_names],
-            algorithms=schedules,
-            colors=schedule_colors(schedules),
-            xlabel="IQM of min-max normalized score",
-            subfigure_width=3.6,
-            row_height=0.6,
-            xlabel_y_coordinate=-0.25,
-            wspace=0.25,
-        )
-    for ax in fig.axes:
-        ax.title.set_fontsize("medium")
-        ax.set_xlim(0, 1)
+    colors = schedule_colors(schedules)
+    fig = _agg_figure(3.0 * len(metric_names) + 1.0, 0.45 * len(schedules) + 1.4)
+    axes = fig.subplots(1, len(metric_names), squeeze=False, sharey=True)
+    for ax, name in zip(axes.flat, metric_names, strict=True):
+        rows = iqm[iqm["metric"] == name].set_index("schedule").loc[schedules]
+        _interval_rows(ax, rows["estimate"], rows["ci_low"], rows["ci_high"], [colors[s] for s in schedules])
         ax.set_xticks([0.0, 0.5, 1.0])
-        ax.tick_params(labelsize="medium")
-    fig.suptitle(title, y=1.25)
+        ax.set_title(metric(name).label.replace(": ", ":\n"), fontsize="medium")
+    axes.flat[0].set_yticklabels(schedules)
+    fig.supxlabel("IQM of min-max normalized score", fontsize="medium")
+    fig.suptitle(title)
+    fig.tight_layout()
     return fig
 
 
 def improvement_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
-    """rliable's probability-of-improvement plot, one panel per metric: P(schedule > constant).
+    """Probability of improvement, one panel per metric: per schedule X its P(X > constant) with the
+    95% stratified bootstrap interval (bar) and point estimate (tick); X on the left, the schedule it
+    is compared with on the right, 0.5 (no difference) dotted.
 
     :param aggregates: ``comparisons.aggregate_estimates`` rows of one group (all metrics).
     :param title: the figure title.
@@ -256,35 +262,31 @@ def improvement_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
     colors = schedule_colors(aggregates["schedule"])  # the IQM figure's schedules: the same colors
     if not metric_names:
         return None
-    fig = _agg_figure(6.0, 1.9 * len(metric_names))
+    pairs = max(len(poi[poi["metric"] == name]) for name in metric_names)
+    fig = _agg_figure(6.0, (0.45 * pairs + 1.0) * len(metric_names))
     axes = fig.subplots(len(metric_names), 1, squeeze=False)
     for ax, name in zip(axes.flat, metric_names, strict=True):
         rows = poi[poi["metric"] == name]
         rows = rows.set_index("schedule").loc[schedule_order(rows["schedule"].unique())].reset_index()
-        estimates = {f"{r['schedule']},{r['versus']}": r["estimate"] for _, r in rows.iterrows()}
-        intervals = {f"{r['schedule']},{r['versus']}": (r["ci_low"], r["ci_high"]) for _, r in rows.iterrows()}
-        plot_utils.plot_probability_of_improvement(
-            estimates,
-            intervals,
-            ax=ax,
-            colors=[colors[s] for s in rows["schedule"]],
-            xticks=[0.0, 0.25, 0.5, 0.75, 1.0],
-            ticklabelsize="small",
-            labelsize="small",
-            left_ylabel="",
-            right_ylabel="",
-            xlabel="P(X > Y)" if ax is axes.flat[-1] else "",
-        )
-        ax.set_xlim(0, 1)
+        _interval_rows(ax, rows["estimate"], rows["ci_low"], rows["ci_high"], [colors[s] for s in rows["schedule"]])
+        ax.set_yticklabels(rows["schedule"])
+        versus = ax.twinx()
+        versus.set_ylim(ax.get_ylim())
+        versus.set_yticks(range(len(rows)), labels=rows["versus"])
+        versus.spines["top"].set_visible(False)
+        ax.set_xticks([0.0, 0.25, 0.5, 0.75, 1.0])
         ax.axvline(0.5, color="k", linewidth=0.8, linestyle=":")
         ax.set_title(metric(name).label, fontsize="small")
+        ax.tick_params(labelsize="small")
+        versus.tick_params(labelsize="small")
+    axes.flat[-1].set_xlabel("P(X > Y)")
     fig.suptitle(title)
     fig.tight_layout()
     return fig
 
 
 def save_figure(fig: Figure, directory: Path, stem: str) -> dict[str, Path]:
-    """Write ``fig`` as ``<stem>.png`` and ``<stem>.svg`` in ``directory``, then close it.
+    """Write ``fig`` as ``<stem>.png`` and ``<stem>.svg`` in ``directory``.
 
     :param fig: the figure.
     :param directory: the output folder (created if missing).
@@ -299,5 +301,4 @@ def save_figure(fig: Figure, directory: Path, stem: str) -> dict[str, Path]:
             metadata = {"Date": None} if extension == "svg" else {}
             fig.savefig(path, dpi=110, bbox_inches="tight", metadata=metadata)
             written[extension] = path
-    plt.close(fig)  # a no-op for figures pyplot does not manage
     return written

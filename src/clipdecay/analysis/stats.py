@@ -3,7 +3,8 @@
 * Over the seeds of one cell: a 95% percentile bootstrap interval of the mean
   (``scipy.stats.bootstrap``, 10,000 resamples, seeded), and of a difference of two means.
 * Over runs x tasks score arrays: min-max normalization per task, the interquartile mean, the
-  probability of improvement, and rliable's stratified bootstrap interval (2,000 resamples, seeded).
+  probability of improvement, and their stratified bootstrap intervals (runs resampled within each
+  task, 2,000 resamples, seeded), as rliable (Agarwal et al. 2021) defines them.
 * Over a learning curve's seeds: a bootstrap band of the mean at every grid point.
 
 The report-shaped tables built from these are in ``comparisons``. Every bootstrap is seeded
@@ -12,12 +13,11 @@ The report-shaped tables built from these are in ``comparisons``. Every bootstra
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 import scipy.stats
-from rliable import library as rly
 
 CONFIDENCE = 0.95
 BOOTSTRAP_REPS = 10_000
@@ -116,42 +116,103 @@ def minmax_normalize(scores: dict[str, np.ndarray], tasks: Sequence[str]) -> tup
     return normalized, bounds
 
 
-def seeded_interval_estimates(score_dict: dict, func, reps: int, confidence: float, seed: int) -> tuple[dict, dict]:
-    """rliable's ``get_interval_estimates`` with numpy's global generator seeded (rliable draws its
-    resampling indices from it) and restored afterwards."""
-    state = np.random.get_state()
-    try:
-        np.random.seed(seed)
-        return rly.get_interval_estimates(score_dict, func, reps=reps, confidence_interval_size=confidence)
-    finally:
-        np.random.set_state(state)
+def interquartile_mean(scores: np.ndarray) -> float | np.ndarray:
+    """The interquartile mean over all runs and tasks: the mean of the middle 50% of the scores
+    (``scipy.stats.trim_mean`` with 0.25 cut off each end, rounded down to whole values).
 
-
-def probability_of_improvement(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
-    """P(X > Y) averaged over tasks: rliable's ``metrics.probability_of_improvement`` (the
-    Mann-Whitney U statistic over ``nx * ny``, ties counted one half) in one numpy expression.
-
-    rliable's version calls scipy's ``mannwhitneyu`` once per task; under a 2,000-resample bootstrap
-    that costs minutes for the paper's six tasks, this costs a second. The two agree exactly
-    (``tests/test_analysis.py``).
-
-    :param scores_x: shape (runs of X, tasks).
-    :param scores_y: shape (runs of Y, tasks), the same tasks.
+    :param scores: shape (runs, tasks); or (resamples, runs, tasks) for one IQM per resample.
+    :returns: a float for one score array, an array of one value per resample otherwise.
     """
-    differences = scores_x[:, None, :] - scores_y[None, :, :]
-    per_task = ((differences > 0) + 0.5 * (differences == 0)).mean(axis=(0, 1))
-    return float(per_task.mean())
+    values = np.asarray(scores, dtype=float)
+    if values.ndim <= 2:
+        return float(scipy.stats.trim_mean(values, 0.25, axis=None))
+    return scipy.stats.trim_mean(values.reshape(*values.shape[:-2], -1), 0.25, axis=-1)
 
 
-def interquartile_mean(scores: np.ndarray) -> float:
-    """The IQM over all runs and tasks: rliable's ``metrics.aggregate_iqm`` (scipy's
-    ``trim_mean(scores, 0.25, axis=None)``) without scipy's per-call overhead; equal to it.
+def probability_of_improvement(scores_x: np.ndarray, scores_y: np.ndarray) -> float | np.ndarray:
+    """P(X > Y) averaged over tasks: per task the Mann-Whitney U statistic of X against Y over
+    ``n_x * n_y`` (the share of run pairs that X wins, a tie counting one half), then the mean
+    over tasks (Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice").
+
+    Counted over every pair of runs in one numpy expression, which also takes a batch of bootstrap
+    resamples at once; it equals ``scipy.stats.mannwhitneyu``'s U over ``n_x * n_y``
+    (``tests/test_stats.py``).
+
+    :param scores_x: shape (runs of X, tasks); or (resamples, runs of X, tasks).
+    :param scores_y: shape (runs of Y, tasks), the same tasks; or (resamples, runs of Y, tasks).
+    :returns: a float for one pair of arrays, an array of one value per resample otherwise.
+    """
+    x, y = np.asarray(scores_x, dtype=float), np.asarray(scores_y, dtype=float)
+    differences = x[..., :, None, :] - y[..., None, :, :]
+    per_task = ((differences > 0) + 0.5 * (differences == 0)).mean(axis=(-3, -2))
+    improvement = per_task.mean(axis=-1)
+    return float(improvement) if improvement.ndim == 0 else improvement
+
+
+def stratified_resample(scores: np.ndarray, rng: np.random.RandomState) -> np.ndarray:
+    """One stratified bootstrap resample of a (runs, tasks) score array: within each task (column),
+    as many runs as it has, drawn with replacement; the tasks themselves are kept.
 
     :param scores: shape (runs, tasks).
+    :param rng: the generator the run indices are drawn from (``numpy.random.RandomState``, whose
+        ``choice`` stream is that of the reference implementation, rliable).
     """
-    ordered = np.sort(np.asarray(scores, dtype=float), axis=None)
-    cut = int(0.25 * ordered.size)
-    return float(ordered[cut : ordered.size - cut].mean())
+    indices = rng.choice(scores.shape[0], scores.shape, replace=True)
+    return scores[indices, np.arange(scores.shape[1])]
+
+
+def stratified_bootstrap_ci(
+    samples: Sequence[np.ndarray],
+    statistic: Callable[..., np.ndarray],
+    rng: np.random.RandomState,
+    reps: int = AGGREGATE_REPS,
+    confidence: float = CONFIDENCE,
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of ``statistic(*samples)``: in each of ``reps`` resamples every
+    sample is resampled within each task (``stratified_resample``), independently of the others and
+    in their order.
+
+    :param samples: score arrays of shape (runs, tasks), the same tasks; the run counts may differ.
+    :param statistic: maps the arrays, each stacked over the resamples (resamples, runs, tasks), to
+        one value per resample (``interquartile_mean``, ``probability_of_improvement``).
+    :param rng: the generator of the resampling.
+    :param reps: bootstrap resamples.
+    :param confidence: coverage of the interval.
+    """
+    arrays = [np.asarray(sample, dtype=float) for sample in samples]
+    draws = [[stratified_resample(array, rng) for array in arrays] for _ in range(reps)]
+    estimates = statistic(*(np.stack(resamples) for resamples in zip(*draws, strict=True)))
+    alpha = (1.0 - confidence) / 2
+    low, high = np.percentile(estimates, [100 * alpha, 100 * (1.0 - alpha)])
+    return float(low), float(high)
+
+
+def interval_estimates(
+    score_sets: Mapping[Hashable, Sequence[np.ndarray]],
+    statistic: Callable[..., float | np.ndarray],
+    reps: int = AGGREGATE_REPS,
+    confidence: float = CONFIDENCE,
+    seed: int = DEFAULT_SEED,
+) -> dict[Hashable, tuple[float, float, float]]:
+    """Point estimate and stratified bootstrap interval of ``statistic`` for each set of score arrays.
+
+    One generator, seeded with ``seed``, draws the resamples of every set in the order of
+    ``score_sets``, so the same inputs give the same intervals.
+
+    :param score_sets: per key, the arrays ``statistic`` takes (one for the IQM, X and Y for P(X > Y)).
+    :param statistic: maps the arrays of one set to one number, and a stack of resamples of them to
+        one number per resample (``stratified_bootstrap_ci``).
+    :param reps: bootstrap resamples per set.
+    :param confidence: coverage of the intervals.
+    :param seed: seed of the resampling generator.
+    :returns: per key (estimate, ci_low, ci_high), in the order of ``score_sets``.
+    """
+    rng = np.random.RandomState(seed)
+    estimates = {}
+    for key, samples in score_sets.items():
+        low, high = stratified_bootstrap_ci(samples, statistic, rng, reps, confidence)
+        estimates[key] = (float(statistic(*samples)), low, high)
+    return estimates
 
 
 def improvement_intervals(
@@ -160,23 +221,18 @@ def improvement_intervals(
     confidence: float = CONFIDENCE,
     seed: int = DEFAULT_SEED,
 ) -> dict[tuple[str, str], tuple[float, float, float]]:
-    """P(X > Y) per pair with rliable's stratified independent bootstrap interval (each array's
-    runs resampled within each task, independently of the other's; percentile method).
+    """P(X > Y) per pair with its stratified bootstrap interval (each array's runs resampled within
+    each task, independently of the other's; percentile method): ``interval_estimates`` of
+    ``probability_of_improvement``.
 
     :param pairs: per (X, Y) the score arrays of X and of Y, shape (runs, tasks), the same tasks;
         the run counts may differ.
     :param reps: bootstrap resamples.
     :param confidence: coverage of the intervals.
-    :param seed: seed of numpy's global generator for the bootstrap (restored afterwards).
+    :param seed: seed of the resampling generator.
     :returns: per pair (estimate, ci_low, ci_high), in the order of ``pairs``.
     """
-    if not pairs:
-        return {}
-    points, intervals = seeded_interval_estimates(dict(pairs), probability_of_improvement, reps, confidence, seed)
-    return {
-        pair: (float(points[pair]), float(np.ravel(intervals[pair])[0]), float(np.ravel(intervals[pair])[1]))
-        for pair in pairs
-    }
+    return interval_estimates(pairs, probability_of_improvement, reps, confidence, seed)
 
 
 def columnwise_mean_ci(
