@@ -72,14 +72,26 @@ def test_probability_of_improvement_is_mann_whitney_u_over_nm_and_iqm_is_scipys_
     assert stats.interquartile_mean(x) == pytest.approx(scipy.stats.trim_mean(x.ravel(), 0.25))
 
 
-def test_stratified_resample_draws_runs_within_each_task() -> None:
+def test_stratified_resamples_draw_runs_within_each_task() -> None:
     scores = np.array([[0.0, 10.0], [1.0, 11.0], [2.0, 12.0]])
-    rng = np.random.RandomState(0)
-    draws = [stats.stratified_resample(scores, rng) for _ in range(50)]
-    assert all(draw.shape == (3, 2) for draw in draws)
-    assert all(set(draw[:, 0]) <= {0.0, 1.0, 2.0} and set(draw[:, 1]) <= {10.0, 11.0, 12.0} for draw in draws)
+    (draws,) = stats.stratified_resamples([scores], np.random.RandomState(0), reps=50)
+    assert draws.shape == (50, 3, 2)
+    assert set(draws[:, :, 0].ravel()) == {0.0, 1.0, 2.0} and set(draws[:, :, 1].ravel()) == {10.0, 11.0, 12.0}
     assert any(len(set(draw[:, 0])) < 3 for draw in draws)  # with replacement
     assert any((draw[:, 1] - draw[:, 0] != 10.0).any() for draw in draws)  # each task's runs drawn apart
+
+
+def test_stratified_resamples_follow_one_draw_per_sample_per_resample() -> None:
+    """The stream of rliable's bootstrap: per resample, ``choice(runs, (runs, tasks))`` for each sample in turn."""
+    x, y = np.arange(12.0).reshape(4, 3), np.arange(100.0, 106.0).reshape(2, 3)
+    rng = np.random.RandomState(3)
+    expected_x, expected_y = [], []
+    for _ in range(20):
+        expected_x.append(x[rng.choice(4, (4, 3), replace=True), np.arange(3)])
+        expected_y.append(y[rng.choice(2, (2, 3), replace=True), np.arange(3)])
+    got_x, got_y = stats.stratified_resamples([x, y], np.random.RandomState(3), reps=20)
+    np.testing.assert_array_equal(got_x, np.stack(expected_x))
+    np.testing.assert_array_equal(got_y, np.stack(expected_y))
 
 
 def _mean_per_resample(stacked: np.ndarray) -> np.ndarray:

@@ -149,16 +149,31 @@ def probability_of_improvement(scores_x: np.ndarray, scores_y: np.ndarray) -> fl
     return float(improvement) if improvement.ndim == 0 else improvement
 
 
-def stratified_resample(scores: np.ndarray, rng: np.random.RandomState) -> np.ndarray:
-    """One stratified bootstrap resample of a (runs, tasks) score array: within each task (column),
-    as many runs as it has, drawn with replacement; the tasks themselves are kept.
+def stratified_resamples(
+    samples: Sequence[np.ndarray], rng: np.random.RandomState, reps: int = AGGREGATE_REPS
+) -> list[np.ndarray]:
+    """``reps`` stratified bootstrap resamples of each (runs, tasks) score array: within each task
+    (column), as many runs as it has, drawn with replacement; the tasks themselves are kept; each
+    sample drawn independently of the others.
 
-    :param scores: shape (runs, tasks).
-    :param rng: the generator the run indices are drawn from (``numpy.random.RandomState``, whose
-        ``choice`` stream is that of the reference implementation, rliable).
+    The run indices are drawn resample after resample and, within one, sample after sample: the
+    stream of rliable's ``StratifiedIndependentBootstrap`` (one ``rng.choice(runs, (runs, tasks))``
+    per sample per resample), drawn by one ``randint`` call.
+
+    :param samples: score arrays of shape (runs, tasks), the same tasks; the run counts may differ.
+    :param rng: the generator of the run indices (``numpy.random.RandomState``).
+    :param reps: resamples.
+    :returns: per sample, its resamples stacked: shape (reps, runs, tasks).
     """
-    indices = rng.choice(scores.shape[0], scores.shape, replace=True)
-    return scores[indices, np.arange(scores.shape[1])]
+    arrays = [np.asarray(sample, dtype=float) for sample in samples]
+    bounds = np.concatenate([np.full(array.size, array.shape[0]) for array in arrays])
+    indices = rng.randint(0, np.broadcast_to(bounds, (reps, bounds.size)))
+    resamples, start = [], 0
+    for array in arrays:
+        runs = indices[:, start : start + array.size].reshape(reps, *array.shape)
+        resamples.append(array[runs, np.arange(array.shape[1])])
+        start += array.size
+    return resamples
 
 
 def stratified_bootstrap_ci(
@@ -168,9 +183,8 @@ def stratified_bootstrap_ci(
     reps: int = AGGREGATE_REPS,
     confidence: float = CONFIDENCE,
 ) -> tuple[float, float]:
-    """Percentile bootstrap interval of ``statistic(*samples)``: in each of ``reps`` resamples every
-    sample is resampled within each task (``stratified_resample``), independently of the others and
-    in their order.
+    """Percentile bootstrap interval of ``statistic(*samples)`` over ``reps`` stratified resamples
+    (``stratified_resamples``).
 
     :param samples: score arrays of shape (runs, tasks), the same tasks; the run counts may differ.
     :param statistic: maps the arrays, each stacked over the resamples (resamples, runs, tasks), to
@@ -179,9 +193,7 @@ def stratified_bootstrap_ci(
     :param reps: bootstrap resamples.
     :param confidence: coverage of the interval.
     """
-    arrays = [np.asarray(sample, dtype=float) for sample in samples]
-    draws = [[stratified_resample(array, rng) for array in arrays] for _ in range(reps)]
-    estimates = statistic(*(np.stack(resamples) for resamples in zip(*draws, strict=True)))
+    estimates = statistic(*stratified_resamples(samples, rng, reps))
     alpha = (1.0 - confidence) / 2
     low, high = np.percentile(estimates, [100 * alpha, 100 * (1.0 - alpha)])
     return float(low), float(high)
