@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from clipdecay.analysis.build import comparison_pairs
+from clipdecay.analysis.build import comparison_pairs, study_order
 
 
 @pytest.mark.parametrize(
@@ -34,3 +34,20 @@ from clipdecay.analysis.build import comparison_pairs
 )
 def test_comparison_pairs_differ_in_one_factor(groups, pairs) -> None:
     assert comparison_pairs(groups) == pairs
+
+
+def test_study_order_puts_the_paper_arm_first_and_sb3_beside_jax() -> None:
+    groups = ["mujoco/jax", "zoo/rl-zoo3", "paper-modern/jax", "schedules/jax", "paper/sb3", "mujoco/sb3",
+              "paper/jax", "quick/sb3", "paper/torch", "paper-modern/sb3"]  # fmt: skip
+    assert study_order(groups) == [
+        "paper/jax",
+        "paper/sb3",
+        "paper/torch",
+        "paper-modern/jax",
+        "paper-modern/sb3",
+        "schedules/jax",
+        "mujoco/jax",
+        "mujoco/sb3",
+        "quick/sb3",
+        "zoo/rl-zoo3",
+    ]

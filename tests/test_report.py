@@ -149,9 +149,76 @@ def test_markdown_and_html_are_one_document(hand_made) -> None:
 
     _, written = hand_made
     markdown = [line.lstrip("#").strip() for line in written["md"].read_text().splitlines() if line.startswith("#")]
-    page = re.findall(r"<h[123]>(.*?)</h[123]>", written["html"].read_text())
+    page = re.findall(r"<h[123][^>]*>(.*?)</h[123]>", written["html"].read_text())
     assert [heading for heading in page if heading not in ("Runs counted", "Metrics per run")] == markdown
     assert {"Figures", "Run inventory", "Excluded runs"} <= set(markdown)
+
+
+def _level2_headings(markdown: str) -> list[str]:
+    return [line[3:] for line in markdown.splitlines() if line.startswith("## ")]
+
+
+def test_the_report_opens_with_the_verdict_on_each_claim_in_each_group(hand_made) -> None:
+    _, written = hand_made
+    markdown = written["md"].read_text()
+    assert _level2_headings(markdown)[:2] == ["Summary: the paper's claims", "Contents"]
+    summary = markdown[markdown.index("## Summary: the paper's claims") : markdown.index("## Contents")]
+    rows = [line.strip("|").split(" | ") for line in summary.splitlines() if line.startswith("| ")]
+    header, cells = (
+        [cell.strip() for cell in rows[0]],
+        {row[0].strip(): [c.strip() for c in row[1:]] for row in rows[1:]},
+    )
+    assert header == ["claim", "paper/sb3", "paper-modern/sb3"]
+    # CartPole: 500 + seed for every schedule, so no difference under any of the three readings; Pendulum:
+    # exponential's seeds lie above linear's under each of them
+    assert (
+        cells["linear is best over the entire training on each classic-control task"]
+        == ["3 contradicted, 3 not distinguishable"] * 2
+    )
+    assert cells["exponential is best over the last 100 episodes on Pendulum"] == ["supported"] * 2
+    assert cells["all schedules reach the maximum score 500 over the last 100 episodes on CartPole"] == [
+        "supported",
+        "contradicted",  # paper-modern returns 510
+    ]
+    # every cell counts the group's verdicts of that claim in verdicts.csv
+    verdicts = pd.read_csv(written["verdicts_csv"])
+    statements = dict(zip(verdicts["statement"], verdicts["claim"], strict=False))
+    assert set(cells) == set(statements)
+    for statement, row in cells.items():
+        for group, cell in zip(header[1:], row, strict=True):
+            found = verdicts[(verdicts["claim"] == statements[statement]) & (verdicts["group"] == group)]
+            counted = sum(int(part.split(" ", 1)[0]) for part in cell.split(", ")) if cell[0].isdigit() else 1
+            assert counted == len(found), (statement, group)
+    page = written["html"].read_text()
+    assert page.index("Summary: the paper") < page.index('<ul class="contents">') < page.index('<h2 id="papersb3">')
+
+
+@pytest.mark.slow
+def test_the_groups_come_in_the_studys_order_after_a_table_of_contents(tmp_path: Path) -> None:
+    groups = ["mujoco/jax", "zoo/rl-zoo3", "paper-modern/jax", "schedules/jax", "paper/sb3", "mujoco/sb3",
+              "paper/jax", "quick/sb3"]  # fmt: skip
+    for group in groups:
+        suite, engine = group.split("/")
+        for seed in (0, 1):
+            write_run_dir(tmp_path / "runs", "CartPole-v1", "constant", seed, [400.0 + seed] * 20, suite=suite,
+                          engine=engine, total_timesteps=200)  # fmt: skip
+    written = build_report(tmp_path / "runs", tmp_path / "report", formats=["md", "html"], reps=100)
+    study = ["paper/jax", "paper/sb3", "paper-modern/jax", "schedules/jax", "mujoco/jax", "mujoco/sb3",
+             "quick/sb3", "zoo/rl-zoo3"]  # fmt: skip
+    markdown = written["md"].read_text()
+    headings = _level2_headings(markdown)
+    assert headings[:2] == ["Summary: the paper's claims", "Contents"]
+    assert headings[2:] == [*study, "Differences between groups", "Run inventory"]
+    links = re.findall(r"^- \[(.*?)\]\(#(.*?)\)$", markdown, flags=re.MULTILINE)
+    assert [text for text, _ in links] == headings[2:]
+    assert dict(links)["paper-modern/jax"] == "paper-modernjax"  # GitHub's anchor of that heading
+    page = written["html"].read_text()
+    ids = re.findall(r'<h2 id="(.*?)">(.*?)</h2>', page)
+    assert [text for _, text in ids] == [headings[0], *headings[2:]]
+    assert [f"#{anchor}" for anchor, _ in ids[1:]] == re.findall(r'<li><a href="(.*?)">', page)
+    # the one claim on these runs' task, judged in every group, in the same order as the sections
+    summary = markdown[markdown.index("## Summary") : markdown.index("## Contents")]
+    assert summary.count("| claim | " + " | ".join(study) + " |") == 1
 
 
 def test_report_html_is_self_contained(hand_made) -> None:
@@ -515,6 +582,7 @@ def test_report_on_a_small_real_run(tmp_path: Path) -> None:
     assert '<table class="table1">' in (tmp_path / "report" / "report.html").read_text()
 
 
+@pytest.mark.slow
 def test_the_report_compares_whatever_schedules_the_runs_have_with_constant(tmp_path: Path) -> None:
     from clipdecay.analysis.figures import schedule_colors
 
@@ -551,6 +619,7 @@ def test_the_report_compares_whatever_schedules_the_runs_have_with_constant(tmp_
     assert len(set(colors.values())) == len(names) and colors["constant"] == schedule_colors(["constant"])["constant"]
 
 
+@pytest.mark.slow
 def test_a_report_over_summarized_and_full_runs_has_the_numbers_of_the_full_one(tmp_path: Path) -> None:
     """Committed runs (CartPole 100k steps, Acrobot 1M), some with their episodes summarized per update
     (rundir.summarize_episodes): the same Table 1 to float rounding, figures and authors' overlays drawn."""

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import re
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +20,17 @@ from pathlib import Path
 import pandas as pd
 
 from clipdecay.analysis import figures
-from clipdecay.analysis.claims import PAPER_CLAIMS, VERDICT_COLUMNS, improvement_estimates, judge_claims
+from clipdecay.analysis.claims import (
+    CONTRADICTED,
+    NO_DATA,
+    NOT_DISTINGUISHABLE,
+    NOT_TESTABLE,
+    PAPER_CLAIMS,
+    SUPPORTED,
+    VERDICT_COLUMNS,
+    improvement_estimates,
+    judge_claims,
+)
 from clipdecay.analysis.comparisons import (
     AGGREGATE_COLUMNS,
     BASELINE,
@@ -33,7 +44,7 @@ from clipdecay.analysis.comparisons import (
     summarize,
     versus_baseline,
 )
-from clipdecay.analysis.document import Block, Figure, Heading, Paragraph, Table, Table1
+from clipdecay.analysis.document import Block, Contents, Figure, Heading, Paragraph, Table, Table1, anchor_of
 from clipdecay.analysis.metrics import METRIC_NAMES, METRICS, metrics_table
 from clipdecay.analysis.runs import LoadedRuns, Run
 from clipdecay.analysis.stats import AGGREGATE_REPS, BOOTSTRAP_REPS, CONFIDENCE, DEFAULT_SEED
@@ -575,24 +586,38 @@ def document(contents: ReportContents) -> list[Block]:
     """The report as one list of blocks; ``render.markdown_document`` and ``render.html_document`` write
     the same list.
 
+    It opens with its answer: the verdict on each of the paper's claims in each group
+    (``claims_summary``), then a table of contents, then the groups in the study's order
+    (``study_order``), the differences between groups, the reference check and the run inventory.
+
     :param contents: the report's contents, figures written (``analyze``, ``write_figures``).
     """
     loaded = contents.loaded
-    blocks: list[Block] = [
+    analyses = in_study_order(contents.analyses)
+    summary = claims_summary(analyses)
+    opening: list[Block] = [
         Heading("clipdecay report", 1),
         Paragraph(
-            f"Runs from {loaded.root}: {len(loaded.runs)} counted in {len(contents.analyses)} group(s), "
+            f"Runs from {loaded.root}: {len(loaded.runs)} counted in {len(analyses)} group(s), "
             f"{len(loaded.excluded)} excluded (listed under Excluded runs).",
             code=(str(loaded.root),),
         ),
+        _section_heading(SUMMARY_HEADING),
+        Paragraph(SUMMARY_NOTE, note=True),
+    ]
+    unjudged = [analysis.group for analysis in analyses if analysis.group not in summary.columns]
+    opening.append(Table(summary.reset_index()) if not summary.empty else Paragraph(NO_CLAIM_NOTE))
+    if unjudged and not summary.empty:
+        opening.append(Paragraph(f"Without a run on a task of the paper's claims: {', '.join(unjudged)}."))
+    blocks: list[Block] = [
         Paragraph(READINGS_NOTE, note=True),
         Paragraph(
             f"Paper values: {PAPER_SOURCE}. Our cells: mean over seeds [{CONFIDENCE:.0%} percentile bootstrap "
             "interval] n=seeds; bold: best per column, as in the paper."
         ),
     ]
-    for analysis in contents.analyses:
-        blocks += [Heading(analysis.group, 2), Heading("Table 1", 3), Table1(analysis.cells)]
+    for analysis in analyses:
+        blocks += [_section_heading(analysis.group), Heading("Table 1", 3), Table1(analysis.cells)]
         blocks += [
             Heading("The paper's claims", 3),
             Paragraph(VERDICT_NOTE, note=True),
@@ -637,20 +662,20 @@ def document(contents: ReportContents) -> list[Block]:
             ]
     if not contents.differences.empty:
         blocks += [
-            Heading("Differences between groups", 2),
+            _section_heading("Differences between groups"),
             Paragraph(DIFFERENCE_NOTE),
             Table(_difference_table(contents.differences)),
         ]
     if contents.reference_check is not None:
         blocks += [
-            Heading("Check against the reference", 2),
+            _section_heading("Check against the reference"),
             Paragraph(REFERENCE_NOTE, note=True),
             Paragraph(_reference_summary(contents.reference_check)),
             Table(_reference_table(contents.reference_check)),
         ]
     runs_table = contents.runs_table
     blocks += [
-        Heading("Run inventory", 2),
+        _section_heading("Run inventory"),
         Heading("Time and budget", 3),
         Table(_wall_summary(loaded)),
         Heading("Versions", 3),
@@ -664,7 +689,88 @@ def document(contents: ReportContents) -> list[Block]:
         blocks += [Paragraph("Of the authors' runs:"), Table(_excluded(contents.authors))]
     paths = [_relative(Path(p), loaded.root) for p in runs_table["path"]]
     blocks += [Heading("Metrics per run", 3, detail=True), Table(runs_table.assign(path=paths).round(2), detail=True)]
-    return blocks
+    sections = [block for block in blocks if isinstance(block, Heading) and block.anchor]
+    contents_list = Contents(tuple((heading.text, heading.anchor) for heading in sections))
+    return [*opening, Heading("Contents", 2), contents_list, *blocks]
+
+
+def _section_heading(text: str) -> Heading:
+    """A level-2 heading that the table of contents links to."""
+    return Heading(text, 2, anchor=anchor_of(text))
+
+
+STUDY_SUITES: tuple[str, ...] = ("paper", "paper-modern", "schedules", "mujoco")
+STUDY_ENGINES: tuple[str, ...] = ("jax", "sb3")
+
+
+def study_order(groups: Sequence[str]) -> list[str]:
+    """Groups in the order the study reads them: the suites of ``STUDY_SUITES`` (the paper arm,
+    paper-modern, the schedules suite, MuJoCo), each suite's engines as in ``STUDY_ENGINES`` (the
+    sb3 cross-check beside jax) then any other engine alphabetically; then any other suite
+    alphabetically.
+
+    :param groups: group labels, ``suite/engine``.
+    """
+
+    def rank(group: str) -> tuple[int, str, int, str]:
+        suite, _, engine = group.partition("/")
+        suite_rank = STUDY_SUITES.index(suite) if suite in STUDY_SUITES else len(STUDY_SUITES)
+        engine_rank = STUDY_ENGINES.index(engine) if engine in STUDY_ENGINES else len(STUDY_ENGINES)
+        return suite_rank, suite, engine_rank, engine
+
+    return sorted(groups, key=rank)
+
+
+def in_study_order(analyses: Sequence[GroupAnalysis]) -> list[GroupAnalysis]:
+    """The group analyses in ``study_order``.
+
+    :param analyses: one per group.
+    """
+    by_group = {analysis.group: analysis for analysis in analyses}
+    return [by_group[group] for group in study_order(list(by_group))]
+
+
+SUMMARY_HEADING = "Summary: the paper's claims"
+SUMMARY_NOTE = (
+    "Each of the paper's claims in each group: how many of its verdicts, one per task and reading the claim "
+    "covers, are supported, contradicted, not distinguishable, not testable or without data (no data: no run "
+    "of a schedule it needs); the group's section lists them one by one with their intervals. — : no run on a "
+    "task of the claim."
+)
+NO_CLAIM_NOTE = "No group has a run on a task of the paper's claims."
+_VERDICT_RANK = {SUPPORTED: 0, CONTRADICTED: 1, NOT_DISTINGUISHABLE: 2, NOT_TESTABLE: 3, NO_DATA: 4}
+
+
+def claims_summary(analyses: Sequence[GroupAnalysis]) -> pd.DataFrame:
+    """The claims x groups table that opens the report: per claim (rows, in ``PAPER_CLAIMS``' order,
+    labelled by its statement) and group with verdicts (columns, in the order of ``analyses``), the
+    verdict when the claim has one there, else how many of each (``2 contradicted, 7 not
+    distinguishable``); ``—`` where the group has none for it.
+
+    :param analyses: the groups, in the order of the columns.
+    """
+    verdicts = _concat([analysis.verdicts for analysis in analyses], VERDICT_COLUMNS)
+    groups = [analysis.group for analysis in analyses if not analysis.verdicts.empty]
+    claims = [claim for claim in PAPER_CLAIMS if claim.claim_id in set(verdicts["claim"])]
+    rows = []
+    for claim in claims:
+        row = {"claim": claim.statement}
+        for group in groups:
+            found = verdicts[(verdicts["claim"] == claim.claim_id) & (verdicts["group"] == group)]["verdict"]
+            row[group] = _verdict_counts(found.tolist())
+        rows.append(row)
+    return pd.DataFrame(rows, columns=["claim", *groups]).set_index("claim")
+
+
+def _verdict_counts(verdicts: Sequence[str]) -> str:
+    """``supported``, or ``2 contradicted, 7 not distinguishable``, or ``—`` for no verdict."""
+    if not verdicts:
+        return "—"
+    if len(verdicts) == 1:
+        return verdicts[0]
+    counts = Counter(verdicts)
+    ordered = sorted(counts, key=lambda v: (_VERDICT_RANK.get(v.split(" (")[0], len(_VERDICT_RANK)), v))
+    return ", ".join(f"{counts[verdict]} {verdict}" for verdict in ordered)
 
 
 def csv_tables(contents: ReportContents) -> dict[str, tuple[str, pd.DataFrame]]:

@@ -1,4 +1,4 @@
-"""The report as a document: one list of blocks (headings, paragraphs, tables, figures).
+"""The report as a document: one list of blocks (headings, contents, paragraphs, tables, figures).
 
 ``build.document`` makes the list; ``render`` writes it as ``table.md`` and ``report.html``, so the
 two formats hold the same document.
@@ -6,6 +6,7 @@ two formats hold the same document.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,11 +16,30 @@ import pandas as pd
 
 @dataclass(frozen=True)
 class Heading:
-    """A section heading (level 1 to 3); ``detail``: the heading of a ``detail`` table (see ``Table``)."""
+    """A section heading (level 1 to 3); ``detail``: the heading of a ``detail`` table (see ``Table``);
+    ``anchor``: the target of links to it (``anchor_of(text)``), empty for none."""
 
     text: str
     level: int
     detail: bool = False
+    anchor: str = ""
+
+
+def anchor_of(text: str) -> str:
+    """The anchor GitHub gives a Markdown heading of this text (lower case, every character but
+    letters, digits, ``-``, ``_`` and spaces dropped, spaces made ``-``); ``report.html`` gives its
+    heading the same ``id``, so one link works in both.
+
+    :param text: the heading's text.
+    """
+    return re.sub(r"[^\w\- ]", "", text.lower()).replace(" ", "-")
+
+
+@dataclass(frozen=True)
+class Contents:
+    """A table of contents: per entry the text of a heading and its ``anchor``."""
+
+    entries: tuple[tuple[str, str], ...]
 
 
 @dataclass(frozen=True)
@@ -57,4 +77,4 @@ class Figure:
     caption: str
 
 
-Block = Heading | Paragraph | Table | Table1 | Figure
+Block = Heading | Contents | Paragraph | Table | Table1 | Figure

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from clipdecay.analysis.document import Block, Heading, Paragraph, Table, Table1
+from clipdecay.analysis.document import Block, Contents, Heading, Paragraph, Table, Table1
 from clipdecay.analysis.metrics import metric
 from clipdecay.analysis.table import task_order
 
@@ -185,6 +185,8 @@ def markdown_document(blocks: Sequence[Block], out_dir: Path) -> str:
             continue
         if isinstance(block, Heading):
             parts.append(f"{'#' * block.level} {block.text}\n")
+        elif isinstance(block, Contents):
+            parts.append("".join(f"- [{text}](#{anchor})\n" for text, anchor in block.entries))
         elif isinstance(block, Paragraph):
             parts.append(_with_code(block.text, block.code, lambda part: f"`{part}`") + "\n")
         elif isinstance(block, Table1):
@@ -235,7 +237,11 @@ def html_document(blocks: Sequence[Block]) -> str:
     body = []
     for block in blocks:
         if isinstance(block, Heading):
-            body.append(f"<h{block.level}>{esc(block.text)}</h{block.level}>")
+            anchor = f' id="{html.escape(block.anchor)}"' if block.anchor else ""
+            body.append(f"<h{block.level}{anchor}>{esc(block.text)}</h{block.level}>")
+        elif isinstance(block, Contents):
+            items = "".join(f'<li><a href="#{html.escape(a)}">{esc(text)}</a></li>' for text, a in block.entries)
+            body.append(f'<ul class="contents">{items}</ul>')
         elif isinstance(block, Paragraph):
             text = _with_code(esc(block.text), [esc(part) for part in block.code], lambda part: f"<code>{part}</code>")
             body.append(f'<p class="note">{text}</p>' if block.note else f"<p>{text}</p>")

@@ -26,7 +26,15 @@ from pathlib import Path
 
 import pandas as pd
 
-from clipdecay.analysis.build import analyze, csv_tables, document, excluded_summary, table1_caption, write_figures
+from clipdecay.analysis.build import (
+    analyze,
+    csv_tables,
+    document,
+    excluded_summary,
+    in_study_order,
+    table1_caption,
+    write_figures,
+)
 from clipdecay.analysis.load import load_runs
 from clipdecay.analysis.render import html_document, markdown_document, table1_latex, write_csvs
 from clipdecay.analysis.stats import AGGREGATE_REPS, BOOTSTRAP_REPS, DEFAULT_SEED
@@ -114,7 +122,8 @@ def build_report(
     if "csv" in chosen:
         written.update(write_csvs(out_dir, csv_tables(contents)))
     if "tex" in chosen:
-        tex = "\n".join(table1_latex(analysis.cells, table1_caption(analysis)) for analysis in contents.analyses)
+        analyses = in_study_order(contents.analyses)
+        tex = "\n".join(table1_latex(analysis.cells, table1_caption(analysis)) for analysis in analyses)
         written["tex"] = _write(out_dir / "table1.tex", tex)
     return written
 
