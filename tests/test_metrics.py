@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from analysis_inputs import write_run_dir
@@ -55,3 +56,11 @@ def test_metrics_without_evaluations_are_missing_not_zero(tmp_path: Path) -> Non
     row = metrics.metrics_table(load.load_runs(tmp_path).runs).iloc[0]
     assert np.isnan(row["eval_mean"]) and np.isnan(row["eval_last"])
     assert metrics.evaluation_metrics(None) == {"eval_mean": None, "eval_last": None}
+
+
+def test_evaluation_metrics_average_each_evaluation_then_over_them_in_order_of_timestep() -> None:
+    # rows out of order: the evaluation at step 100 returns 1 and 3 (mean 2), at 200 returns 5, 6 and 10 (mean 7)
+    evaluations = pd.DataFrame(
+        {"timestep": [200, 100, 200, 100, 200], "episode": [0, 0, 1, 1, 2], "return": [5.0, 1.0, 6.0, 3.0, 10.0]}
+    ).assign(length=10)
+    assert metrics.evaluation_metrics(evaluations) == {"eval_mean": 4.5, "eval_last": 7.0}

@@ -75,8 +75,14 @@ def evaluation_metrics(evaluations: pd.DataFrame | None) -> dict[str, float | No
     """
     if evaluations is None or evaluations.empty:
         return {"eval_mean": None, "eval_last": None}
-    per_evaluation = evaluations.groupby("timestep", sort=True)["return"].mean()
-    return {"eval_mean": float(per_evaluation.mean()), "eval_last": float(per_evaluation.iloc[-1])}
+    # numpy's mean per evaluation and over them: the same floats under pandas 2 and 3, whose groupby
+    # means round differently in the last digits
+    ordered = evaluations.sort_values("timestep", kind="stable")
+    timesteps = ordered["timestep"].to_numpy()
+    returns = ordered["return"].to_numpy(dtype=float)
+    starts = np.flatnonzero(np.r_[True, timesteps[1:] != timesteps[:-1]])
+    per_evaluation = np.array([chunk.mean() for chunk in np.split(returns, starts[1:])])
+    return {"eval_mean": float(per_evaluation.mean()), "eval_last": float(per_evaluation[-1])}
 
 
 def run_metrics(run: Run) -> dict[str, float | int | None]:
