@@ -7,6 +7,7 @@ A small flat API of functions over runs, arrays and DataFrames (``docs/analysis.
     loaded = analysis.load_runs(Path("runs"))            # clipdecay run dirs and rl-zoo3 logs
     table = analysis.metrics_table(loaded.runs)          # one row per run: mean_all, last100, ...
     summary = analysis.summarize(table)                  # mean, std, 95% bootstrap CI, n
+    iqm = analysis.interval_estimates({"linear": (scores,)}, analysis.interquartile_mean)  # (estimate, low, high)
     analysis.build_report(Path("runs"), Path("runs/report"))
     analysis.build_report(Path("runs"), Path("out"), authors=Path("logs/ppo"), reference=Path("table1.csv"))
 
@@ -41,7 +42,16 @@ from clipdecay.analysis.metrics import (
 from clipdecay.analysis.render import table1_latex, table1_markdown
 from clipdecay.analysis.report import FORMATS, build_report
 from clipdecay.analysis.runs import ExcludedRun, LoadedRuns, Run
-from clipdecay.analysis.stats import bootstrap_difference_ci, bootstrap_mean_ci, minmax_normalize
+from clipdecay.analysis.stats import (
+    bootstrap_difference_ci,
+    bootstrap_mean_ci,
+    interquartile_mean,
+    interval_estimates,
+    minmax_normalize,
+    probability_of_improvement,
+    stratified_bootstrap_ci,
+    stratified_resamples,
+)
 from clipdecay.analysis.table import paper_table1, read_table1_csv, reference_check, table1_cells
 from clipdecay.analysis.zoo import load_zoo_run
 
@@ -66,6 +76,11 @@ __all__ = [
     "aggregate_estimates",
     "bootstrap_difference_ci",
     "bootstrap_mean_ci",
+    "interquartile_mean",
+    "interval_estimates",
+    "probability_of_improvement",
+    "stratified_bootstrap_ci",
+    "stratified_resamples",
     "compare_schedules",
     "group_differences",
     "minmax_normalize",
