@@ -121,8 +121,8 @@ class PeerUnavailable(RuntimeError):
 
 def peer_spec(spec: Any) -> dict[str, Any]:
     """The fields a peer takes, from a clipdecay ``RunSpec`` (JSON-able)."""
-    learning_rate = spec.learning_rate_schedule()
-    clip = spec.clip_schedule()
+    learning_rate = spec.learning_rate
+    clip = spec.clip_range
     return {
         "env_id": spec.env_id,
         "n_envs": spec.n_envs,

@@ -15,6 +15,7 @@ from clipdecay import rundir
 from clipdecay.analysis.load import load_run_dir
 from clipdecay.cli import main
 from clipdecay.engines.jax import check_spec, ppo, train, train_group
+from clipdecay.engines.jax import schedules as jax_schedules
 from clipdecay.spec import load_suite
 
 # --- the algorithm's pieces ----------------------------------------------------------------------
@@ -275,10 +276,10 @@ def test_schedules_in_jax_match_the_schedule_classes() -> None:
         StepClip(0.2, at=(0.25, 0.5, 0.75), values=(0.15, 0.1, 0.05)),
         KLAdaptiveClip(0.2),
     )
-    assert {ppo.SCHEDULE_KINDS[int(ppo.schedule_params(s).kind)] for s in schedules} == set(ppo.SCHEDULE_KINDS)
+    assert {jax_schedules.KINDS[int(jax_schedules.params(s).kind)] for s in schedules} == set(jax_schedules.KINDS)
     for schedule in schedules:
         for p in (1.0, 0.8, 0.5, 0.49, 0.26, 0.01, -0.002):
-            value = float(ppo.schedule_value(ppo.schedule_params(schedule), jnp.float32(p)))
+            value = float(jax_schedules.value(jax_schedules.params(schedule), jnp.float32(p)))
             assert value == pytest.approx(schedule(p), rel=1e-5, abs=1e-7), (schedule, p)
 
 
@@ -287,15 +288,15 @@ def test_the_paper_schedules_keep_their_numbers_in_jax() -> None:
     from clipdecay.schedules import ConstantClip, ExponentialClip, LinearClip
 
     p = jnp.linspace(-0.01, 1.0, 1001, dtype=jnp.float32)
-    value = jax.jit(jax.vmap(ppo.schedule_value, in_axes=(None, 0)))
+    value = jax.jit(jax.vmap(jax_schedules.value, in_axes=(None, 0)))
     for initial in (0.2, 0.4, 1e-3):
         e0 = jnp.float32(initial)
-        constant = value(ppo.schedule_params(ConstantClip(initial)), p)
+        constant = value(jax_schedules.params(ConstantClip(initial)), p)
         np.testing.assert_array_equal(constant, jnp.broadcast_to(e0, p.shape))
-        np.testing.assert_array_equal(value(ppo.schedule_params(LinearClip(initial)), p), jnp.maximum(p * e0, 0.0))
+        np.testing.assert_array_equal(value(jax_schedules.params(LinearClip(initial)), p), jnp.maximum(p * e0, 0.0))
         for alpha in (0.99, 0.95):
             before = jnp.maximum(jnp.float32(alpha) ** (100.0 * (1.0 - p)) * e0, 0.0)
-            np.testing.assert_array_equal(value(ppo.schedule_params(ExponentialClip(initial, alpha)), p), before)
+            np.testing.assert_array_equal(value(jax_schedules.params(ExponentialClip(initial, alpha)), p), before)
 
 
 def test_user_classes_have_no_data_form() -> None:
@@ -305,7 +306,7 @@ def test_user_classes_have_no_data_form() -> None:
         pass
 
     with pytest.raises(ValueError, match="no built-in schedule type"):
-        ppo.schedule_params(Mine(0.2))
+        jax_schedules.params(Mine(0.2))
 
 
 # --- run directories ----------------------------------------------------------------------------
@@ -334,7 +335,7 @@ def check_run_dir(directory, spec) -> pd.DataFrame:
     assert list(updates["timestep"]) == [rollout * k for k in range(1, n + 1)]
     progress = 1 - updates["timestep"] / spec.total_timesteps
     np.testing.assert_allclose(updates["progress_remaining"], progress, rtol=1e-6)
-    schedule = spec.clip_schedule()
+    schedule = spec.clip_range
     np.testing.assert_allclose(updates["clip_range"], [schedule(p) for p in progress], rtol=1e-5, atol=1e-7)
     assert updates["clip_fraction"].between(0, 1).all()
     monitor = rundir.read_monitor(directory)
@@ -423,7 +424,7 @@ def test_group_members_equal_single_runs(tmp_path) -> None:
         evaluations = [rundir.read_evaluations(tmp_path / kind / name) for kind in ("group", "single")]
         pd.testing.assert_frame_equal(*evaluations)
         assert rundir.read_updates(tmp_path / "group" / name)["clip_range"].iloc[-1] == pytest.approx(
-            spec.clip_schedule()(0.0), abs=1e-7
+            spec.clip_range(0.0), abs=1e-7
         )
 
 
@@ -568,7 +569,7 @@ def test_a_group_mixing_schedule_kinds_equals_single_runs(tmp_path) -> None:
         pd.testing.assert_frame_equal(group, single, rtol=1e-4, atol=1e-6)  # vmapped float32 sums: last bits
         pd.testing.assert_series_equal(group["clip_range"], single["clip_range"], rtol=1e-6)
         if name != "kl-adaptive":
-            schedule = spec.clip_schedule()
+            schedule = spec.clip_range
             expected = [schedule(p) for p in group["progress_remaining"]]
             np.testing.assert_allclose(group["clip_range"], expected, rtol=1e-6)
     assert rundir.read_updates(tmp_path / "group" / "step")["clip_range"].round(6).tolist() == [0.2, 0.1, 0.05, 0.05]
@@ -701,7 +702,7 @@ def test_the_sb3_model_is_the_jax_policy(tmp_path, env_id) -> None:
 
     spec = jax_spec(env_id, **POLICIES[env_id])
     config = engine_config(spec)
-    params = jax.jit(ppo.init_learner, static_argnums=0)(config, jax.random.PRNGKey(0), ppo.schedule_params(0.2)).params
+    params = jax.jit(ppo.init_learner, static_argnums=0)(config, jax.random.PRNGKey(0), jax_schedules.params(0.2)).params
     leaves, tree = jax.tree.flatten(params)
     keys = jax.random.split(jax.random.PRNGKey(1), len(leaves))
     params = jax.tree.unflatten(tree, [x + 0.3 * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys)])

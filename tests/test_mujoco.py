@@ -4,6 +4,7 @@ import pytest
 
 from clipdecay import rundir
 from clipdecay.engines import get_check_spec, get_train
+from clipdecay.schedules import ExponentialClip
 from clipdecay.spec import load_suite
 
 
@@ -15,7 +16,7 @@ def test_the_suite_is_rl_zoo3_s_tuned_ppo() -> None:
     suite = load_suite("mujoco")
     assert suite.tasks == tuple(TASKS) and suite.schedules == ("constant", "linear", "exponential")
     hopper = suite.spec("Hopper-v5", "exponential", 0)
-    assert hopper.clip_range == {"type": "exponential", "initial": 0.2, "alpha": 0.99}  # its tuned clip_range
+    assert hopper.clip_range == ExponentialClip(0.2, alpha=0.99)  # its tuned clip_range
     assert (hopper.n_steps, hopper.batch_size, hopper.gamma, hopper.learning_rate) == (512, 32, 0.999, 9.80828e-05)
     assert hopper.bootstrap_timeouts and hopper.normalize_obs and hopper.normalize_reward
     assert suite.spec("Walker2d-v5", "linear", 0).net_arch_pi == [64, 64]  # the zoo gives it no policy_kwargs
@@ -33,7 +34,7 @@ def test_smoke(tmp_path, env_id, engine) -> None:
     assert rundir.read_result(directory)["status"] == "done"
     updates = rundir.read_updates(directory)
     assert list(updates["timestep"]) == [64, 128]
-    schedule = spec.clip_schedule()
+    schedule = spec.clip_range
     assert list(updates["clip_range"]) == pytest.approx([schedule(p) for p in updates["progress_remaining"]])
     assert len(rundir.read_evaluations(directory)) == 1
     assert (directory / rundir.MODEL_FILE).exists() and (directory / rundir.VECNORMALIZE_FILE).exists()

@@ -37,12 +37,12 @@ def test_paper_suite_matches_setup(env_id: str) -> None:
             batch,
             epochs,
         )
-        assert (spec.gamma, spec.gae_lambda, spec.learning_rate) == (gamma, lam, lr)
-        assert spec.clip_range["initial"] == eps0 and spec.clip_range["type"] == schedule
+        assert (spec.gamma, spec.gae_lambda, spec.to_json()["learning_rate"]) == (gamma, lam, lr)
+        assert spec.clip_range.initial == eps0 and spec.clip_range.type_name == schedule
         assert spec.bootstrap_timeouts is False
         assert (spec.eval_freq, spec.eval_episodes) == (10_000, 5)
         assert (spec.ent_coef, spec.vf_coef, spec.max_grad_norm, spec.normalize_advantage) == (0.0, 0.5, 0.5, True)
-    assert suite.spec(env_id, "exponential", 0).clip_range["alpha"] == 0.99
+    assert suite.spec(env_id, "exponential", 0).clip_range.alpha == 0.99
 
 
 @pytest.mark.parametrize("env_id", PYBULLET)
@@ -97,12 +97,12 @@ def test_expand_grid_and_run_dir(tmp_path) -> None:
 def test_spec_json_round_trip() -> None:
     spec = load_suite("paper").spec("HopperBulletEnv-v0", "exponential", 2)
     assert RunSpec(**spec.to_json()) == spec
-    assert spec.clip_schedule()(0.0) == pytest.approx(0.4 * 0.99**100)
+    assert spec.clip_range(0.0) == pytest.approx(0.4 * 0.99**100)
 
 
 def test_other_gymnasium_id_takes_defaults() -> None:
     spec = load_suite("paper").spec("MountainCarContinuous-v0", "linear", 0)
-    assert (spec.n_envs, spec.n_steps, spec.batch_size, spec.clip_range["initial"]) == (1, 2048, 64, 0.2)
+    assert (spec.n_envs, spec.n_steps, spec.batch_size, spec.clip_range.initial) == (1, 2048, 64, 0.2)
 
 
 def test_overrides() -> None:
@@ -113,8 +113,8 @@ def test_overrides() -> None:
         0,
         parse_overrides(["total_timesteps=4096", "clip_range.alpha=0.95", "net_arch_pi=[32]"]),
     )
-    assert spec.total_timesteps == 4096 and spec.clip_range["alpha"] == 0.95 and spec.net_arch_pi == [32]
-    assert spec.clip_schedule()(0.0) == pytest.approx(0.2 * 0.95**100)
+    assert spec.total_timesteps == 4096 and spec.clip_range.alpha == 0.95 and spec.net_arch_pi == [32]
+    assert spec.clip_range(0.0) == pytest.approx(0.2 * 0.95**100)
 
 
 @pytest.mark.parametrize(

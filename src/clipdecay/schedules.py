@@ -31,7 +31,11 @@ with ``t/T = 1 - p``):
                ``KLAdaptiveClip``; a constant eps0 to anything that only calls it)
 
 A user's own class may stand in for any of these: ``type: package.module:Class`` in a suite or a
-``--set`` builds ``Class(**fields)``; the sb3 engine runs it, the jax engine (which needs data) does not.
+``--set`` builds ``Class(**fields)``, held in a ``UserSchedule`` that remembers the mapping; the sb3
+engine runs it, the jax engine (which needs data) does not.
+
+``schedule_from_config`` is the one parser of schedule mappings: ``RunSpec`` calls it once per field
+when a spec is built and keeps the object; every engine reads that object.
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ __all__ = [
     "CosineClip",
     "StepClip",
     "KLAdaptiveClip",
+    "UserSchedule",
     "STEP_MAX",
     "SCHEDULE_TYPES",
     "ScheduleError",
@@ -349,6 +354,30 @@ SCHEDULE_TYPES: dict[str, type[Schedule]] = {
 the jax engine and ``clipdecay list`` read."""
 
 
+@dataclass(frozen=True)
+class UserSchedule:
+    """A user's own schedule class (``type: package.module:Class``), built, with the mapping that built it.
+
+    Calling it calls the user's object; ``to_config`` gives the mapping back as it was written, so a
+    spec holding one stores the same ``spec.json`` as the mapping itself.
+
+    :param type_name: ``package.module:Class``.
+    :param fields: the keyword arguments the class was built with.
+    :param instance: ``Class(**fields)``, callable with ``progress_remaining`` as SB3 calls a schedule.
+    """
+
+    type_name: str
+    fields: Mapping[str, Any]
+    instance: Callable[[float], float]
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.instance(progress_remaining)
+
+    def to_config(self) -> dict[str, Any]:
+        """The suite-file mapping that builds this schedule again: ``type`` first, then the fields as given."""
+        return {"type": self.type_name, **self.fields}
+
+
 def schedule_types_help() -> list[tuple[str, str, str]]:
     """``(type, parameters, what it does)`` per built-in type, from the classes themselves."""
     rows = []
@@ -384,7 +413,7 @@ def user_schedule_class(type_name: str, where: str = "schedule") -> Callable[...
     return cls
 
 
-def schedule_from_config(config: Mapping[str, Any] | float, where: str = "schedule") -> Any:
+def schedule_from_config(config: Mapping[str, Any] | float, where: str = "schedule") -> Schedule | UserSchedule:
     """Build a schedule from a suite-file mapping such as ``{type: exponential, initial: 0.2, alpha: 0.99}``.
 
     A bare number is a constant. ``type: package.module:Class`` builds a user's class with the other
@@ -394,7 +423,8 @@ def schedule_from_config(config: Mapping[str, Any] | float, where: str = "schedu
 
     :param config: the mapping (``type`` plus the class's fields) or a number.
     :param where: how to name this schedule in error messages (e.g. ``"tasks.CartPole-v1.clip_range"``).
-    :returns: a ``Schedule``, or the user's object for a ``package.module:Class`` type.
+    :returns: a ``Schedule``, or a ``UserSchedule`` holding the user's object for a ``package.module:Class``
+        type (a built-in type named by its path, ``clipdecay.schedules:CosineClip``, is that type itself).
     """
     if isinstance(config, (int, float)) and not isinstance(config, bool):
         config = {"type": "constant", "initial": config}
@@ -410,7 +440,9 @@ def schedule_from_config(config: Mapping[str, Any] | float, where: str = "schedu
             raise ScheduleError(f"{where}: {kind}({', '.join(fields)}) failed: {err}") from None
         if not callable(schedule):
             raise ScheduleError(f"{where}.type: {kind} is not callable with progress_remaining, as SB3 calls one")
-        return schedule
+        if is_builtin(schedule):  # a built-in type named by its path is that type, and is stored by its name
+            return schedule
+        return UserSchedule(kind, fields, schedule)
     if kind not in SCHEDULE_TYPES:
         raise ScheduleError(
             f"{where}.type: expected one of {sorted(SCHEDULE_TYPES)} or package.module:Class, got {kind!r}"

@@ -30,9 +30,18 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    ValidationError,
+    field_serializer,
+    field_validator,
+    model_validator,
+)
 
-from clipdecay.schedules import KLAdaptiveClip, Schedule, ScheduleError, schedule_from_config
+from clipdecay.schedules import KLAdaptiveClip, Schedule, ScheduleError, UserSchedule, schedule_from_config
 
 ENGINES: tuple[str, ...] = ("sb3", "jax")
 """The training engines a spec may name; ``clipdecay.engines`` maps each to its module."""
@@ -47,10 +56,14 @@ class RunSpec(BaseModel):
     """One training run, fully resolved. Field defaults are SB3's PPO defaults.
 
     The grid coordinates (``suite, engine, env_id, schedule, seed``) name the run directory; the
-    rest is the experiment. Everything is plain JSON so that ``spec.json`` can store and compare it.
+    rest is the experiment. ``to_json`` is plain JSON so that ``spec.json`` can store and compare it.
+
+    ``clip_range`` (and ``learning_rate`` when it is a mapping) is given as a schedule mapping and held
+    as the schedule object it builds (``clipdecay.schedules``), parsed once here; engines use the object,
+    and ``to_json`` writes the mapping again (``Schedule.to_config``).
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
 
     # grid coordinates
     suite: str = Field(min_length=1, description="name of the suite the run belongs to")
@@ -60,7 +73,9 @@ class RunSpec(BaseModel):
     seed: int = Field(ge=0)
 
     # the experiment
-    clip_range: dict[str, Any] = Field(description="clip-range schedule mapping, e.g. {type: linear, initial: 0.2}")
+    clip_range: Schedule | UserSchedule = Field(
+        description="clip-range schedule, given as a mapping, e.g. {type: linear, initial: 0.2}"
+    )
     total_timesteps: int = Field(default=1_000_000, gt=0)
     n_envs: int = Field(default=1, gt=0)
     n_steps: int = Field(default=2048, gt=0)
@@ -68,7 +83,9 @@ class RunSpec(BaseModel):
     n_epochs: int = Field(default=10, gt=0)
     gamma: float = Field(default=0.99, gt=0, le=1)
     gae_lambda: float = Field(default=0.95, ge=0, le=1)
-    learning_rate: float | dict[str, Any] = Field(default=3e-4, description="a number or a schedule mapping")
+    learning_rate: float | Schedule | UserSchedule = Field(
+        default=3e-4, description="a number, or a schedule given as a mapping"
+    )
     ent_coef: float = Field(default=0.0, ge=0)
     vf_coef: float = Field(default=0.5, ge=0)
     max_grad_norm: float = Field(default=0.5, gt=0)
@@ -106,21 +123,35 @@ class RunSpec(BaseModel):
         check_env_id(value)
         return value
 
-    @field_validator("clip_range")
+    @field_validator("clip_range", mode="plain")
     @classmethod
-    def _valid_clip_range(cls, value: dict[str, Any]) -> dict[str, Any]:
-        return _normalized_schedule(value)
+    def _parse_clip_range(cls, value: Any) -> Schedule | UserSchedule:
+        if isinstance(value, (Schedule, UserSchedule)):
+            return value
+        if not isinstance(value, Mapping):
+            raise ValueError(f"expected a schedule mapping such as {{type: linear, initial: 0.2}}, got {value!r}")
+        return _parsed_schedule(value)
 
-    @field_validator("learning_rate")
+    @field_validator("learning_rate", mode="plain")
     @classmethod
-    def _valid_learning_rate(cls, value: float | dict[str, Any]) -> float | dict[str, Any]:
-        if isinstance(value, dict):
-            if value.get("type") == KLAdaptiveClip.type_name:
-                raise ValueError("kl-adaptive follows the KL with the clip range; it is no learning-rate schedule")
-            return _normalized_schedule(value)
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"expected a number > 0 or a schedule mapping, got {value!r}")
-        return value
+    def _parse_learning_rate(cls, value: Any) -> float | Schedule | UserSchedule:
+        if isinstance(value, Mapping):
+            value = _parsed_schedule(value)
+        if isinstance(value, KLAdaptiveClip):
+            raise ValueError("kl-adaptive follows the KL with the clip range; it is no learning-rate schedule")
+        if isinstance(value, (Schedule, UserSchedule)):
+            return value
+        try:
+            number = _FLOAT.validate_python(value)
+        except ValidationError:
+            raise ValueError(f"expected a number > 0 or a schedule mapping, got {value!r}") from None
+        if not (math.isfinite(number) and number > 0):
+            raise ValueError(f"expected a number > 0 or a schedule mapping, got {number!r}")
+        return number
+
+    @field_serializer("clip_range", "learning_rate")
+    def _schedule_mapping(self, value: float | Schedule | UserSchedule) -> float | dict[str, Any]:
+        return value if isinstance(value, float) else value.to_config()
 
     @field_validator("net_arch_pi", "net_arch_vf")
     @classmethod
@@ -138,17 +169,6 @@ class RunSpec(BaseModel):
 
     # --- what engines use ---
 
-    def clip_schedule(self) -> Schedule | Any:
-        """The clip range as a schedule object (usable as SB3's ``clip_range=``); a user's own class
-        (``type: package.module:Class``) is whatever that class builds."""
-        return schedule_from_config(self.clip_range, "clip_range")
-
-    def learning_rate_schedule(self) -> Schedule | Any | float:
-        """The learning rate: a float, or a schedule object when the spec gives a mapping."""
-        if isinstance(self.learning_rate, dict):
-            return schedule_from_config(self.learning_rate, "learning_rate")
-        return self.learning_rate
-
     def run_dir(self, out: Path) -> Path:
         """``<out>/<suite>/<engine>/<env_id>/<schedule>/seed_<k>``."""
         return Path(out) / self.suite / self.engine / self.env_id / self.schedule / f"seed_{self.seed}"
@@ -161,13 +181,15 @@ class RunSpec(BaseModel):
         return _build_spec({**self.to_json(), **_merge_dotted(self.to_json(), overrides, where)}, where)
 
 
-def _normalized_schedule(value: Mapping[str, Any]) -> dict[str, Any]:
-    """The mapping of a schedule built from ``value`` (a user's class: ``value`` as given, once it builds)."""
+_FLOAT = TypeAdapter(float)
+
+
+def _parsed_schedule(value: Mapping[str, Any]) -> Schedule | UserSchedule:
+    """The schedule built from ``value``; a ``ValueError`` naming the field inside it when it cannot be."""
     try:
-        schedule = schedule_from_config(value, "schedule")
+        return schedule_from_config(value, "schedule")
     except ScheduleError as err:
         raise ValueError(str(err).removeprefix("schedule").removeprefix(": ").removeprefix(".")) from None
-    return schedule.to_config() if isinstance(schedule, Schedule) else dict(value)
 
 
 def _format_validation_error(err: ValidationError, where: str) -> str:
@@ -339,7 +361,7 @@ class Suite:
         for schedule in self.schedules:
             tasks_by_parameters: dict[str, list[str]] = {}
             for env_id in self.tasks:
-                fields = dict(self.spec(env_id, schedule, seed=0).clip_range)
+                fields = self.spec(env_id, schedule, seed=0).clip_range.to_config()
                 kind = str(fields.pop("type"))
                 parameters = ", ".join([kind, *(f"{key} {_shown(value)}" for key, value in fields.items())])
                 tasks_by_parameters.setdefault(parameters, []).append(env_id)

@@ -33,7 +33,7 @@ from clipdecay import rundir
 from clipdecay.engines import eval_every, tensorboard_name
 from clipdecay.engines.vec_env import make_vec_env
 from clipdecay.registry import check_spaces
-from clipdecay.schedules import KLAdaptiveClip
+from clipdecay.schedules import KLAdaptiveClip, Schedule, UserSchedule
 from clipdecay.spec import RunSpec
 
 ProgressFn = Callable[[dict[str, Any]], None]
@@ -55,6 +55,12 @@ def check_spec(spec: RunSpec) -> None:
     check_spaces(spec.env_id, spec.use_sde)
 
 
+def sb3_schedule(schedule: float | Schedule | UserSchedule) -> Any:
+    """What SB3's PPO is given for a spec's schedule: the number or the ``Schedule`` itself, and a user's
+    class as the user built it (so ``model.zip`` pickles the user's object, not clipdecay's holder)."""
+    return schedule.instance if isinstance(schedule, UserSchedule) else schedule
+
+
 def build_model(spec: RunSpec, env: Any, tensorboard_log: str | None = None) -> PPO:
     """SB3's PPO with every hyperparameter of ``spec`` (nothing left to SB3's defaults by accident)."""
     policy_kwargs = dict(
@@ -66,13 +72,13 @@ def build_model(spec: RunSpec, env: Any, tensorboard_log: str | None = None) -> 
     return PPO(
         "MlpPolicy",
         env,
-        learning_rate=spec.learning_rate_schedule(),
+        learning_rate=sb3_schedule(spec.learning_rate),
         n_steps=spec.n_steps,
         batch_size=spec.batch_size,
         n_epochs=spec.n_epochs,
         gamma=spec.gamma,
         gae_lambda=spec.gae_lambda,
-        clip_range=spec.clip_schedule(),
+        clip_range=sb3_schedule(spec.clip_range),
         clip_range_vf=None,
         normalize_advantage=spec.normalize_advantage,
         ent_coef=spec.ent_coef,
@@ -240,7 +246,7 @@ def train(
         env = make_vec_env(spec, monitor_path=writer.run_dir / rundir.MONITOR_FILE)
         model = build_model(spec, env, str(tensorboard_log) if tensorboard_log is not None else None)
         callbacks: list[BaseCallback] = [UpdateLog(writer, spec.total_timesteps, progress)]
-        if isinstance(spec.clip_schedule(), KLAdaptiveClip):
+        if isinstance(sb3_schedule(spec.clip_range), KLAdaptiveClip):
             callbacks.append(KLAdaptiveCallback())
         if spec.eval_freq > 0:
             eval_env = make_vec_env(spec, for_evaluation=True)

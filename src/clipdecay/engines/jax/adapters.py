@@ -11,7 +11,7 @@ import gymnasium as gym
 import jax
 import jax.numpy as jnp
 
-from clipdecay.engines.jax import ppo
+from clipdecay.engines.jax import ppo, schedules
 from clipdecay.spec import RunSpec
 
 EVAL_STREAM = 0xE7A1  # fold_in(PRNGKey(seed), EVAL_STREAM): the evaluation's key stream, apart from training's
@@ -55,8 +55,8 @@ def member_of(spec: RunSpec) -> ppo.Member:
     return ppo.Member(
         key=jax.random.PRNGKey(spec.seed),
         total_timesteps=jnp.int32(spec.total_timesteps),
-        clip_range=ppo.schedule_params(spec.clip_schedule()),
-        learning_rate=ppo.schedule_params(spec.learning_rate_schedule()),
+        clip_range=schedules.params(spec.clip_range),
+        learning_rate=schedules.params(spec.learning_rate),
     )
 
 

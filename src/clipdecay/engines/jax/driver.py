@@ -30,7 +30,7 @@ import numpy as np
 
 from clipdecay import rundir
 from clipdecay.engines import GROUP_VARYING_FIELDS, eval_every
-from clipdecay.engines.jax import ppo
+from clipdecay.engines.jax import ppo, schedules
 from clipdecay.engines.jax.adapters import config_from_spec, eval_key, member_of
 from clipdecay.engines.jax.envs import is_jax_env, make_jax_env
 from clipdecay.engines.jax.files import RunFiles
@@ -69,10 +69,10 @@ def check_spec(spec: RunSpec) -> None:
         ppo.check_minibatches(spec.n_steps, spec.n_envs, spec.batch_size)
     except ValueError as err:
         raise ValueError(f"batch_size: {err}") from None
-    for field, schedule in (("clip_range", spec.clip_schedule()), ("learning_rate", spec.learning_rate_schedule())):
+    for field, schedule in (("clip_range", spec.clip_range), ("learning_rate", spec.learning_rate)):
         if not isinstance(schedule, float) and not is_builtin(schedule):
             raise ValueError(
-                f"{field}.type: {getattr(spec, field)['type']} is a user's class, which only the sb3 engine runs: "
+                f"{field}.type: {schedule.type_name} is a user's class, which only the sb3 engine runs: "
                 "the jax engine compiles a schedule as data, so it takes one of the built-in types "
                 f"{sorted(SCHEDULE_TYPES)} (clipdecay list shows their parameters)"
             )
@@ -290,7 +290,7 @@ def _compiled(
     and the program's conds on it stay branches (a batched predicate would make them selects).
     """
     program = ppo.make_train(config, make_jax_env(env_id), eval_episodes)
-    schedule = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), ppo.schedule_params(1.0))
+    schedule = schedules.shapes()
     key = jax.ShapeDtypeStruct((2,), jnp.uint32)
     member = ppo.Member(key, jax.ShapeDtypeStruct((), jnp.int32), schedule, schedule)
     init = jax.jit(program.init).lower(member).compile()

@@ -24,7 +24,6 @@ program.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import operator
 from collections.abc import Callable
@@ -37,7 +36,7 @@ import jax.numpy as jnp
 import optax
 
 from clipdecay.engines.jax import normalize as vecnorm
-from clipdecay.schedules import STEP_MAX, ExponentialClip, Schedule, is_builtin, schedule_from_config
+from clipdecay.engines.jax import schedules
 
 # ------------------------------------------------------------------------------------------------
 # 1. Config: the static hyperparameters of a run (everything a group of runs shares)
@@ -109,88 +108,9 @@ def check_minibatches(n_steps: int, n_envs: int, batch_size: int) -> None:
 
 
 # ------------------------------------------------------------------------------------------------
-# 2. Schedules as data: clip range and learning rate of ``clipdecay.schedules``, computed in JAX
+# 2. Schedules as data: a run's clip range and learning rate (``schedules.py``: the arrays of a spec's
+#    schedule object, ``schedules.value`` at a progress_remaining, ``schedules.kl_adapt``'s feedback)
 # ------------------------------------------------------------------------------------------------
-
-SCHEDULE_KINDS = ("constant", "linear", "exponential", "exponential-final", "cosine", "step", "kl-adaptive")
-"""The index is the data: every type of ``clipdecay.schedules.SCHEDULE_TYPES``, and ``exponential-final``
-(an ExponentialClip with a ``final`` value is another formula; the paper's keeps its own numbers)."""
-KL_ADAPTIVE = SCHEDULE_KINDS.index("kl-adaptive")
-_STEP_PAD = math.inf  # an unused step of StepClip: a fraction of training never reached
-
-
-class ScheduleParams(NamedTuple):
-    """A ``clipdecay.schedules`` schedule as arrays, so that vmapped members can differ in it, its kind
-    included: one compiled program evaluates every kind and selects the member's (``schedule_value``)."""
-
-    kind: jax.Array  # int32 index into SCHEDULE_KINDS
-    initial: jax.Array  # float32
-    alpha: jax.Array  # float32: exponential, exponential-final
-    final: jax.Array  # float32: linear, exponential-final, cosine
-    at: jax.Array  # (STEP_MAX,) float32: step's fractions of training, padded with inf
-    values: jax.Array  # (STEP_MAX,) float32: step's values from each fraction on
-    kl_low: jax.Array  # float32, the rest: kl-adaptive (``kl_adapt``)
-    kl_high: jax.Array
-    factor: jax.Array
-    minimum: jax.Array
-    maximum: jax.Array
-
-
-def schedule_params(schedule: Schedule | float) -> ScheduleParams:
-    """The arrays of a schedule object (or of a constant number, e.g. a fixed learning rate).
-
-    :raises ValueError: for a schedule that is no built-in type (a user's class), which has no data form.
-    """
-    if not isinstance(schedule, Schedule):
-        schedule = schedule_from_config(float(schedule))
-    if not is_builtin(schedule):
-        raise ValueError(f"{schedule!r} is no built-in schedule type, so it has no form as data")
-    kind = schedule.type_name
-    if isinstance(schedule, ExponentialClip) and schedule.final is not None:
-        kind = "exponential-final"
-    fields = {field.name: getattr(schedule, field.name) for field in dataclasses.fields(schedule)}
-    pad = STEP_MAX - len(fields.get("at", ()))
-    f32 = jnp.float32
-    return ScheduleParams(
-        kind=jnp.int32(SCHEDULE_KINDS.index(kind)),
-        initial=f32(schedule.initial),
-        alpha=f32(fields.get("alpha", 1.0)),
-        final=f32(fields.get("final") or 0.0),
-        at=jnp.array([*fields.get("at", ()), *[_STEP_PAD] * pad], jnp.float32),
-        values=jnp.array([*fields.get("values", ()), *[0.0] * pad], jnp.float32),
-        **{name: f32(fields.get(name, 0.0)) for name in ("kl_low", "kl_high", "factor", "minimum", "maximum")},
-    )
-
-
-def schedule_value(s: ScheduleParams, progress_remaining: jax.Array) -> jax.Array:
-    """``clipdecay.schedules`` in JAX, every kind computed and the member's selected (no Python branch
-    per member). ``done = 1 - p`` is the fraction of training done; kl-adaptive is its start value
-    here, the value it carries from update to update is ``learn``'s."""
-    p = progress_remaining
-    done = jnp.clip(1.0 - p, 0.0, 1.0)
-    end = s.alpha**100.0  # exponential-final's shape runs from 1 to 0 between alpha^0 and alpha^100
-    span = jnp.where(end < 1.0, 1.0 - end, 1.0)  # alpha < 1 for it; other kinds have alpha 1: no 0 / 0 anywhere
-    steps_passed = jnp.sum((1.0 - p) >= s.at)
-    return jnp.select(
-        [s.kind == k for k in range(len(SCHEDULE_KINDS))],
-        [
-            s.initial,  # constant
-            s.final + (s.initial - s.final) * jnp.maximum(p, 0.0),  # linear (paper eq. 5 when final = 0)
-            jnp.maximum(s.alpha ** (100.0 * (1.0 - p)) * s.initial, 0.0),  # exponential (paper eq. 6)
-            s.final + (s.initial - s.final) * (s.alpha ** (100.0 * done) - end) / span,  # exponential-final
-            s.final + (s.initial - s.final) * 0.5 * (1.0 + jnp.cos(jnp.pi * done)),  # cosine (SGDR eq. 5)
-            jnp.where(steps_passed == 0, s.initial, s.values[jnp.maximum(steps_passed - 1, 0)]),  # step
-            s.initial,  # kl-adaptive: the first update's value
-        ],
-    )
-
-
-def kl_adapt(s: ScheduleParams, clip_range: jax.Array, approx_kl: jax.Array) -> jax.Array:
-    """kl-adaptive's rule (``KLAdaptiveClip.next``): the next update's clip range after one that used
-    ``clip_range`` and measured ``approx_kl``: / factor above the band, * factor below it, within bounds."""
-    shrunk = jnp.maximum(clip_range / s.factor, s.minimum)
-    grown = jnp.minimum(clip_range * s.factor, s.maximum)
-    return jnp.where(approx_kl > s.kl_high, shrunk, jnp.where(approx_kl < s.kl_low, grown, clip_range))
 
 
 class Member(NamedTuple):
@@ -198,8 +118,8 @@ class Member(NamedTuple):
 
     key: jax.Array  # jax.random.PRNGKey(seed)
     total_timesteps: jax.Array  # int32 budget T of progress_remaining = 1 - t / T
-    clip_range: ScheduleParams
-    learning_rate: ScheduleParams
+    clip_range: schedules.ScheduleParams
+    learning_rate: schedules.ScheduleParams
 
 
 # ------------------------------------------------------------------------------------------------
@@ -493,11 +413,11 @@ def make_learn(
         # the schedules see progress_remaining computed after the rollout (on_policy_algorithm.learn)
         progress_remaining = 1.0 - num_timesteps.astype(jnp.float32) / member.total_timesteps.astype(jnp.float32)
         clip_range = jnp.where(
-            member.clip_range.kind == KL_ADAPTIVE,
+            member.clip_range.kind == schedules.KL_ADAPTIVE,
             learner.clip_range,  # feedback: what the previous update's KL made it
-            schedule_value(member.clip_range, progress_remaining),
+            schedules.value(member.clip_range, progress_remaining),
         )
-        learning_rate = schedule_value(member.learning_rate, progress_remaining)  # _update_learning_rate
+        learning_rate = schedules.value(member.learning_rate, progress_remaining)  # _update_learning_rate
 
         advantages, returns = gae(
             rollout.rewards,
@@ -537,7 +457,7 @@ def make_learn(
 
         learner, infos = jax.lax.scan(epoch, learner, jax.random.split(key, config.n_epochs))  # (epochs, minibatches)
         approx_kl = infos.approx_kl[-1].mean()
-        learner = learner._replace(clip_range=kl_adapt(member.clip_range, clip_range, approx_kl))
+        learner = learner._replace(clip_range=schedules.kl_adapt(member.clip_range, clip_range, approx_kl))
         info = UpdateInfo(
             progress_remaining=progress_remaining,
             clip_range=clip_range,
@@ -556,7 +476,7 @@ def make_learn(
     return learn
 
 
-def init_learner(config: Config, key: jax.Array, clip_range: ScheduleParams) -> Learner:
+def init_learner(config: Config, key: jax.Array, clip_range: schedules.ScheduleParams) -> Learner:
     """Fresh network parameters and optimizer state; the clip schedule's initial value to carry."""
     params = ActorCritic(config).init(key, jnp.zeros((1, config.observation_size), jnp.float32))
     return Learner(params, make_optimizer(config).init(params), clip_range.initial)
