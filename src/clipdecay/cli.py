@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from clipdecay import rundir, runner
+from clipdecay.engines import engine
+from clipdecay.extras import MissingExtra, needs
 from clipdecay.schedules import schedule_types_help
 from clipdecay.spec import SpecError, load_suite, packaged_suites, parse_overrides
 
@@ -141,17 +143,11 @@ def _train(args: argparse.Namespace) -> int:
     if args.env not in suite.tasks:
         print(f"note: {args.env} is not a task of suite {suite.name!r}; using the suite's defaults", file=sys.stderr)
     if args.tensorboard is not None:
-        try:
+        with needs("tensorboard", "--tensorboard"):
             import tensorboard  # noqa: F401
-        except ImportError:
-            raise UsageError(
-                "--tensorboard needs the tensorboard package: pip install 'clipdecay[tensorboard]'"
-            ) from None
 
-    from clipdecay.engines import get_check_spec, get_train
-
-    engine_train = get_train(spec.engine)
-    get_check_spec(spec.engine)(spec)  # what the engine cannot run is an error before anything is created
+    trainer = engine(spec.engine)
+    trainer.check_spec(spec)  # what the engine cannot run is an error before anything is created
     run_dir = spec.run_dir(args.out)
     if rundir.prepare(run_dir, spec.to_json()):
         print(f"already done: {run_dir} (delete it to train again)")
@@ -161,7 +157,7 @@ def _train(args: argparse.Namespace) -> int:
     progress = None if bar is None else functools.partial(_show_update, bar)
     try:
         extra = {} if args.tensorboard is None else {"tensorboard_log": args.tensorboard}
-        engine_train(spec, run_dir, progress=progress, **extra)
+        trainer.train(spec, run_dir, progress=progress, **extra)
     except Exception as err:
         print(
             f"clipdecay: run failed: {type(err).__name__}: {err} (traceback in {run_dir / rundir.RESULT_FILE})",
@@ -202,10 +198,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.ray_address is not None and args.executor != "ray":
         raise UsageError("--ray-address needs --executor ray")
     if args.executor == "ray":
-        try:
+        with needs("ray", "--executor ray"):
             import ray  # noqa: F401
-        except ImportError:
-            raise UsageError("--executor ray needs Ray: pip install 'clipdecay[ray]'") from None
     try:
         runner.import_gym_packages(args.gym_packages)
     except ImportError as err:
@@ -213,7 +207,8 @@ def _run(args: argparse.Namespace) -> int:
     suite = load_suite(args.suite)
     seeds = args.seed_list if args.seed_list is not None else (range(args.seeds) if args.seeds else None)
     specs = suite.expand(args.envs, args.schedules, seeds, parse_overrides(args.set), args.engine)
-    _check_engines_import({spec.engine for spec in specs})
+    for name in sorted({spec.engine for spec in specs}):
+        engine(name)  # imported now, so that a missing extra is an error before any work starts
     summary = runner.run_grid(
         specs,
         args.out,
@@ -225,19 +220,6 @@ def _run(args: argparse.Namespace) -> int:
     )
     print(summary.describe())
     return summary.exit_code
-
-
-def _check_engines_import(engines: set[str]) -> None:
-    """Import each engine now, so a missing extra is a usage error before any work starts."""
-    from clipdecay.engines import get_train
-
-    for engine in sorted(engines):
-        try:
-            get_train(engine)
-        except ImportError as err:
-            raise UsageError(
-                f"engine {engine!r} cannot be imported ({err}): pip install 'clipdecay[{engine}]'"
-            ) from None
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -296,7 +278,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = {"train": _train, "run": _run, "list": _list, "report": _report, "compress": _compress}[args.command]
     try:
         return command(args)
-    except (UsageError, SpecError, rundir.RunDirMismatch, ValueError) as err:
+    except (UsageError, SpecError, rundir.RunDirMismatch, MissingExtra, ValueError) as err:
         print(f"clipdecay: error: {err}", file=sys.stderr)
         return 2
 

@@ -20,6 +20,7 @@ import numpy as np
 from gymnasium.envs.classic_control.pendulum import PendulumEnv, angle_normalize
 
 from clipdecay import bullet
+from clipdecay.extras import MissingExtra, is_missing
 
 PENDULUM_V0 = "Pendulum-v0"
 
@@ -53,18 +54,34 @@ if PENDULUM_V0 not in gym.registry:
 
 
 @functools.cache
-def _register_pybullet() -> None:
-    import pybullet_envs_gymnasium  # noqa: F401  (registers HopperBulletEnv-v0 and the others)
+def _register_pybullet() -> bool:
+    """Register the PyBullet ids (``HopperBulletEnv-v0`` and the others); False without the bullet extra."""
+    try:
+        import pybullet_envs_gymnasium  # noqa: F401
+    except ModuleNotFoundError as err:
+        if is_missing(err, "bullet"):
+            return False
+        raise
+    return True
+
+
+def _is_pybullet_id(env_id: str) -> bool:
+    return "Bullet" in env_id
 
 
 def check_env_id(env_id: str) -> None:
-    """Raise ``ValueError`` naming close matches when ``env_id`` is no registered Gymnasium id."""
-    if env_id not in gym.registry and "Bullet" in env_id:
-        _register_pybullet()
+    """Raise ``ValueError`` naming close matches when ``env_id`` is no registered Gymnasium id.
+
+    Without the bullet extra a PyBullet id (one with ``Bullet`` in it) cannot be looked up, and passes
+    here, so that a suite of PyBullet and other tasks still loads for its other tasks; making its env
+    (``make_env``, which every engine's ``check_spec`` does first) raises ``MissingExtra``.
+    """
     if env_id in gym.registry:
         return
-    _register_pybullet()
-    if env_id in gym.registry:
+    if _register_pybullet():
+        if env_id in gym.registry:
+            return
+    elif _is_pybullet_id(env_id):
         return
     close = difflib.get_close_matches(env_id, list(gym.registry), n=3)
     hint = f"; did you mean {', '.join(close)}?" if close else ""
@@ -74,13 +91,23 @@ def check_env_id(env_id: str) -> None:
 def make_env(env_id: str) -> gym.Env:
     """``gymnasium.make(env_id)`` of a checked id (``check_env_id``), its TimeLimit included. A
     PyBullet walker (Hopper, Walker2D, HalfCheetah, Ant) gets ``clipdecay.bullet``'s batched robot
-    methods: the same observations and rewards, bit for bit, in less time (README, "Measured")."""
+    methods: the same observations and rewards, bit for bit, in less time (README, "Measured").
+
+    :raises MissingExtra: for a PyBullet id without the bullet extra, a MuJoCo one without the mujoco extra.
+    """
     check_env_id(env_id)
+    if _is_pybullet_id(env_id) and not _register_pybullet():
+        raise MissingExtra(f"the PyBullet task {env_id}", "bullet")
     with warnings.catch_warnings():
         # gymnasium calls Pendulum-v0 "out of date" because v1 exists; here v0 is the point
         warnings.filterwarnings("ignore", message=".*Pendulum-v0 is out of date", category=DeprecationWarning)
-        env = gym.make(env_id)
-    if "Bullet" in env_id:
+        try:
+            env = gym.make(env_id)
+        except gym.error.DependencyNotInstalled:
+            if str(gym.spec(env_id).entry_point).startswith("gymnasium.envs.mujoco"):
+                raise MissingExtra(f"the MuJoCo task {env_id}", "mujoco") from None
+            raise
+    if _is_pybullet_id(env_id):
         bullet.speed_up(env)
     return env
 

@@ -1,74 +1,81 @@
 """Engines: ``train(spec, run_dir, progress=None)`` writes the run directory (docs/design.md).
 
-Every engine has ``check_spec(spec)``: a ``ValueError`` naming the field when it cannot run ``spec``
-as it says, raised before anything is created (the CLI and the runner call it first).
+Every engine is an ``Engine``: ``check_spec(spec)`` raises a ``ValueError`` naming the field when it
+cannot run ``spec`` as it says, before anything is created (the CLI and the runner call it first), and
+``train`` trains. ``ENGINE_TABLE`` names each engine's module, imported on first use: an engine's
+libraries are heavy (torch, jax), and an engine whose extra is missing raises ``MissingExtra`` then.
 
-An engine may also offer ``train_group(specs, run_dirs, progress=None)``: a group of specs that differ
-only in ``GROUP_VARYING_FIELDS`` (seed, schedule and its clip_range), trained as one program, one run
-directory per member. The runner uses it when it exists (``get_train_group``) and otherwise calls
-``train`` once per spec. Such an engine may also say, with ``can_batch(spec) -> bool``, that a spec
-gains nothing from a group (the jax engine's host-stepped envs, whose members would run one after
-another): ``group_key`` then gives it a job of its own, so that workers run such specs side by side.
+An engine may also be a ``GroupEngine``, with ``train_group(specs, run_dirs, progress=None)``: a group of
+specs that differ only in ``GROUP_VARYING_FIELDS`` (seed, schedule and its clip_range), trained as one
+program, one run directory per member. The runner uses it when the engine has it (``get_train_group``)
+and otherwise calls ``train`` once per spec. ``can_batch(spec) -> bool`` says whether a spec gains
+anything from a group (the jax engine's host-stepped envs, whose members would run one after another,
+do not): ``group_key`` then gives it a job of its own, so that workers run such specs side by side.
+The protocols, and the rules every engine follows alike, are in ``engines/base.py``.
 """
 
 from __future__ import annotations
 
-import importlib
 import json
 from collections.abc import Callable
 from typing import Any
 
+from clipdecay.engines.base import GROUP_VARYING_FIELDS, Engine, GroupEngine
+from clipdecay.extras import needs
 from clipdecay.spec import ENGINES, RunSpec
 
-GROUP_VARYING_FIELDS = ("seed", "schedule", "clip_range")
-"""The only fields in which the members of one ``train_group`` call may differ."""
 
-ENGINE_MODULES = {name: f"clipdecay.engines.{name}" for name in ENGINES}
+def _sb3() -> Engine:
+    from clipdecay.engines import sb3
 
-
-def _engine_module(engine: str) -> Any:
-    if engine not in ENGINE_MODULES:
-        raise ValueError(f"unknown engine {engine!r}; known engines: {sorted(ENGINE_MODULES)}")
-    return importlib.import_module(ENGINE_MODULES[engine])
+    return sb3
 
 
-def get_train(engine: str) -> Callable[..., Any]:
-    """The ``train`` function of ``engine`` (imported on demand: an engine's libraries are heavy)."""
-    return _engine_module(engine).train
+def _jax() -> GroupEngine:
+    with needs("jax", "the jax engine"):
+        from clipdecay.engines import jax as jax_engine
+    return jax_engine
 
 
-def get_check_spec(engine: str) -> Callable[[RunSpec], None]:
-    """The ``check_spec`` function of ``engine``: raises ``ValueError`` naming the field it cannot run."""
-    return _engine_module(engine).check_spec
+ENGINE_TABLE: dict[str, Callable[[], Engine]] = {"sb3": _sb3, "jax": _jax}
+"""Each engine of ``spec.ENGINES`` and the function that imports its module (the sb3 engine is in
+the core install; the jax engine needs the jax extra)."""
 
 
-def tensorboard_name(spec: RunSpec) -> str:
-    """The TensorBoard run of ``spec``: SB3 writes ``<tensorboard_log>/<this>_<n>/`` (n = 1, 2, ... per
-    rerun), the same for every engine, so one TensorBoard shows the engines' runs side by side."""
-    return f"{spec.suite}_{spec.engine}_{spec.env_id}_{spec.schedule}_seed{spec.seed}"
+def engine(name: str) -> Engine:
+    """The engine called ``name``, imported now.
+
+    :raises ValueError: for a name that is no engine.
+    :raises MissingExtra: when the engine's extra is not installed.
+    """
+    if name not in ENGINE_TABLE:
+        raise ValueError(f"engine: expected one of {list(ENGINES)}, got {name!r}")
+    return ENGINE_TABLE[name]()
 
 
-def eval_every(spec: RunSpec) -> int:
-    """Vector-env steps between periodic evaluations, 0 for none: rl-zoo3's ``EvalCallback`` counts
-    ``env.step`` calls (vector steps), so it evaluates every ``eval_freq // n_envs`` of them."""
-    return max(spec.eval_freq // spec.n_envs, 1) if spec.eval_freq > 0 else 0
+def get_train(name: str) -> Callable[..., Any]:
+    """The ``train`` function of engine ``name``."""
+    return engine(name).train
 
 
-def get_train_group(engine: str) -> Callable[..., Any] | None:
-    """The ``train_group`` function of ``engine``, or None when it trains one spec at a time."""
-    return getattr(_engine_module(engine), "train_group", None)
+def get_check_spec(name: str) -> Callable[[RunSpec], None]:
+    """The ``check_spec`` function of engine ``name``: raises ``ValueError`` naming the field it cannot run."""
+    return engine(name).check_spec
+
+
+def get_train_group(name: str) -> Callable[..., Any] | None:
+    """The ``train_group`` function of engine ``name``, or None when it trains one spec at a time."""
+    loaded = engine(name)
+    return loaded.train_group if isinstance(loaded, GroupEngine) else None
 
 
 def group_key(spec: RunSpec) -> str | None:
     """Specs with equal keys may be trained as one ``train_group`` program; None: ``spec`` trains alone.
 
-    None when the engine has no ``train_group`` or its ``can_batch(spec)`` is false (an engine without
-    ``can_batch`` batches every spec). Otherwise the key is every field but ``GROUP_VARYING_FIELDS``.
+    None when the engine is no ``GroupEngine`` or its ``can_batch(spec)`` is false. Otherwise the key
+    is every field but ``GROUP_VARYING_FIELDS``.
     """
-    module = _engine_module(spec.engine)
-    if getattr(module, "train_group", None) is None:
-        return None
-    can_batch = getattr(module, "can_batch", None)
-    if can_batch is not None and not can_batch(spec):
+    loaded = engine(spec.engine)
+    if not isinstance(loaded, GroupEngine) or not loaded.can_batch(spec):
         return None
     return json.dumps({k: v for k, v in spec.to_json().items() if k not in GROUP_VARYING_FIELDS}, sort_keys=True)

@@ -30,7 +30,7 @@ from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.utils import FloatSchedule, safe_mean
 
 from clipdecay import rundir
-from clipdecay.engines import eval_every, tensorboard_name
+from clipdecay.engines.base import eval_every, tensorboard_name
 from clipdecay.engines.vec_env import make_vec_env
 from clipdecay.registry import check_spaces
 from clipdecay.schedules import KLAdaptiveClip, Schedule, UserSchedule

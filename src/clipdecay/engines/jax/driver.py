@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from clipdecay import rundir
-from clipdecay.engines import GROUP_VARYING_FIELDS, eval_every
+from clipdecay.engines.base import GROUP_VARYING_FIELDS, eval_every
 from clipdecay.engines.jax import ppo, schedules
 from clipdecay.engines.jax.adapters import config_from_spec, eval_key, member_of
 from clipdecay.engines.jax.envs import is_jax_env, make_jax_env

@@ -25,7 +25,7 @@ import numpy as np
 from stable_baselines3.common.utils import configure_logger
 
 from clipdecay import rundir
-from clipdecay.engines import tensorboard_name
+from clipdecay.engines.base import tensorboard_name
 from clipdecay.engines.jax.ppo import UpdateInfo
 from clipdecay.spec import RunSpec
 

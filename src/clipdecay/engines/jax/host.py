@@ -26,7 +26,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 
 from clipdecay import rundir
-from clipdecay.engines import eval_every
+from clipdecay.engines.base import eval_every
 from clipdecay.engines.jax import ppo
 from clipdecay.engines.jax.adapters import member_of, spaces_config
 from clipdecay.engines.jax.files import RunFiles
