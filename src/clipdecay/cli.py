@@ -15,12 +15,16 @@ from pathlib import Path
 from typing import Any
 
 from clipdecay import rundir, runner
-from clipdecay.engines import engine
+from clipdecay.engines import compile_cache, engine
 from clipdecay.extras import MissingExtra, needs
 from clipdecay.schedules import schedule_types_help
 from clipdecay.spec import SpecError, load_suite, packaged_suites, parse_overrides
 
 DEFAULT_OUT = Path("runs")
+NO_COMPILE_CACHE_HELP = (
+    f"jax engine: compile in every process, without JAX's persistent cache (default: cached in "
+    f"$XDG_CACHE_HOME/clipdecay/jax; {compile_cache.ENV_VAR}=0 turns it off too, a path moves it)"
+)
 
 
 class UsageError(Exception):
@@ -44,6 +48,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--tensorboard", type=Path, metavar="DIR", help="also write SB3's TensorBoard logs here")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
+    train.add_argument("--no-compile-cache", action="store_true", help=NO_COMPILE_CACHE_HELP)
 
     run = commands.add_parser(
         "run", help="run a suite's grid (envs x schedules x seeds) on local cores or a Ray cluster; resumable"
@@ -66,6 +71,7 @@ def _parser() -> argparse.ArgumentParser:
         "--gym-packages", nargs="+", default=[], metavar="MODULE", help="modules that register extra Gymnasium ids"
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar (one line per finished run still)")
+    run.add_argument("--no-compile-cache", action="store_true", help=NO_COMPILE_CACHE_HELP)
 
     listing = commands.add_parser(
         "list", help="the packaged suites and the schedule types, or the runs of one suite and their status"
@@ -275,6 +281,8 @@ def _report(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if getattr(args, "no_compile_cache", False):
+        compile_cache.turn_off()
     command = {"train": _train, "run": _run, "list": _list, "report": _report, "compress": _compress}[args.command]
     try:
         return command(args)

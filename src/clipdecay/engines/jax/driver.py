@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from clipdecay import rundir
+from clipdecay.engines import compile_cache
 from clipdecay.engines.base import GROUP_VARYING_FIELDS, eval_every
 from clipdecay.engines.jax import ppo, schedules
 from clipdecay.engines.jax.adapters import config_from_spec, eval_key, member_of
@@ -219,6 +220,7 @@ def _train(
     check_group(specs)
     if updates_per_call is not None and updates_per_call < 1:
         raise ValueError(f"updates_per_call: {updates_per_call} is not a positive number of updates")
+    compile_cache.configure()  # before the process's first compile
     versions = library_versions()
     host = not is_jax_env(specs[0].env_id)
     files = [

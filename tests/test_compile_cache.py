@@ -1,0 +1,75 @@
+"""JAX's persistent compilation cache: where it goes, how it is turned off, and that it changes no file.
+
+Each run is a ``clipdecay train`` process of its own, since JAX fixes its cache at a process's first
+compile; XDG_CACHE_HOME points into the test's directory, never at the user's ~/.cache.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from run_files import differences
+
+from clipdecay.engines.compile_cache import ENV_VAR, cache_directory
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN = [
+    *("train", "--env", "CartPole-v1", "--schedule", "exponential", "--seed", "0", "--engine", "jax", "--quiet"),
+    *("--set", "total_timesteps=4096", "--set", "eval_freq=1024"),
+]
+RUN_DIR = Path("paper/jax/CartPole-v1/exponential/seed_0")
+
+
+def test_the_default_directory_is_the_user_cache_and_the_variable_moves_or_stops_it(monkeypatch, tmp_path) -> None:
+    assert cache_directory({"XDG_CACHE_HOME": str(tmp_path)}) == tmp_path / "clipdecay" / "jax"
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cache_directory({}) == tmp_path / "home" / ".cache" / "clipdecay" / "jax"
+    assert cache_directory({"XDG_CACHE_HOME": "", ENV_VAR: ""}) == tmp_path / "home" / ".cache" / "clipdecay" / "jax"
+    assert cache_directory({ENV_VAR: "0", "XDG_CACHE_HOME": str(tmp_path)}) is None
+    assert cache_directory({ENV_VAR: str(tmp_path / "mine"), "XDG_CACHE_HOME": str(tmp_path)}) == tmp_path / "mine"
+
+
+def train(out: Path, xdg_cache_home: Path, *, variable: str | None = None, flag: bool = False) -> Path:
+    """One CLI run in a process of its own with ``XDG_CACHE_HOME`` (and ``CLIPDECAY_JAX_CACHE`` when
+    given) set; its run directory."""
+    env = {k: v for k, v in os.environ.items() if k != ENV_VAR}
+    env.update(XDG_CACHE_HOME=str(xdg_cache_home), PYTHONPATH=os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")]))
+    if variable is not None:
+        env[ENV_VAR] = variable
+    command = [sys.executable, "-m", "clipdecay.cli", *RUN, "--out", str(out), *(["--no-compile-cache"] if flag else [])]
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, f"clipdecay train failed (exit {done.returncode}):\n{done.stderr[-3000:]}"
+    return out / RUN_DIR
+
+
+@pytest.mark.slow
+def test_the_cache_is_private_filled_turned_off_by_variable_and_flag_and_changes_no_file(tmp_path) -> None:
+    home = tmp_path / "xdg"
+    cache = home / "clipdecay" / "jax"
+    cold = train(tmp_path / "cold", home)
+    assert cache.is_dir(), f"no cache directory at {cache}"
+    for directory in (cache, cache.parent):
+        mode = stat.S_IMODE(directory.stat().st_mode)
+        assert mode == 0o700, f"{directory} has mode {oct(mode)}, expected 0o700"
+    entries = sorted(p.name for p in cache.iterdir())
+    assert entries, f"the cache {cache} is empty after a run"
+
+    warm = train(tmp_path / "warm", home)  # compiled programs come from the cache now
+    assert sorted(p.name for p in cache.iterdir()) == entries, "a second run of the same programs added entries"
+    assert differences(cold, warm) == []
+
+    no_cache = train(tmp_path / "off", tmp_path / "xdg-off", variable="0")
+    assert not (tmp_path / "xdg-off").exists(), f"{ENV_VAR}=0 still made a cache directory"
+    assert differences(cold, no_cache) == []
+
+    train(tmp_path / "flag", tmp_path / "xdg-flag", flag=True)
+    assert not (tmp_path / "xdg-flag").exists(), "--no-compile-cache still made a cache directory"
+
+    elsewhere = tmp_path / "elsewhere" / "cache"
+    train(tmp_path / "moved", tmp_path / "xdg-moved", variable=str(elsewhere))
+    assert any(elsewhere.iterdir()) and not (tmp_path / "xdg-moved").exists()
