@@ -243,9 +243,11 @@ def _train(
 
 
 CALL_FLOP = 5e10
-"""The gradient-step work of one compiled call: about a second on this project's 2-core Xeon, where
-XLA runs the PPO grad steps at 50-60 GFLOP/s on one thread (docs/jax_engine.md, "Speed"); the
-rollout and the evaluations add to it, so a call takes about 1-2 s there."""
+"""The gradient-step work of one compiled call. The rule: a call lasts long enough that its dispatch
+costs nothing and short enough (a second or two) for the progress bar, Ctrl-C between calls and the
+runner to see a run move; the rollout and the evaluations come on top of its gradient steps.
+``benchmarks/roofline.py`` times an update's gradient steps and rollout apart on the real shapes
+(its results in ``benchmarks/measured/``), from which the rate behind this figure is read."""
 
 
 def default_updates_per_call(config: ppo.Config, n_members: int, n_updates: int) -> int:
