@@ -2,7 +2,8 @@
 
 ``differences(a, b)`` is empty when the runs are the same: the same files, and in each the same
 values, except the wall-clock ones (``WALL_CLOCK``): ``result.json``'s ``wall_seconds``,
-``updates.csv``'s ``fps``, ``monitor.csv``'s ``t`` column and its ``t_start`` header. ``model.zip`` is
+``updates.csv``'s ``fps``, ``monitor.csv``'s ``t`` column and its ``t_start`` header, and in
+``model.zip``'s ``data`` entry SB3's ``start_time`` and each stored episode's ``t``. ``model.zip`` is
 compared entry by entry (the archive's own timestamps are left out, and so are the memory addresses
 in the reprs of SB3's ``data`` entry, ``<function ... at 0x7f...>``, which differ between any two
 processes), ``evaluations.npz`` array by array.
@@ -10,9 +11,11 @@ processes), ``evaluations.npz`` array by array.
 
 from __future__ import annotations
 
+import base64
 import gzip
 import io
 import json
+import pickle
 import re
 import zipfile
 from pathlib import Path
@@ -36,6 +39,23 @@ def _csv(path: Path, name: str) -> pd.DataFrame:
     return frame.drop(columns=[c for c in WALL_CLOCK.get(name.removesuffix(".gz"), ()) if c in frame])
 
 
+def _sb3_data(raw: bytes) -> dict:
+    """SB3's ``data`` entry of ``model.zip`` without its wall-clock values and memory addresses."""
+    data = json.loads(MEMORY_ADDRESS.sub(b"", raw))
+    data.pop("start_time", None)
+    episodes = data.get("ep_info_buffer")
+    if isinstance(episodes, dict) and ":serialized:" in episodes:  # a pickled deque of {r, l, t}
+        stored = pickle.loads(base64.b64decode(episodes[":serialized:"]))
+        data["ep_info_buffer"] = [{k: v for k, v in episode.items() if k != "t"} for episode in stored]
+    return data
+
+
+def _zip_entries_equal(entry: str, left: bytes, right: bytes) -> bool:
+    if entry == "data":
+        return _sb3_data(left) == _sb3_data(right)
+    return left == right
+
+
 def _file_difference(a: Path, b: Path) -> str | None:
     name = a.name
     if name.endswith((".csv", ".csv.gz")):
@@ -53,11 +73,7 @@ def _file_difference(a: Path, b: Path) -> str | None:
         with zipfile.ZipFile(a) as za, zipfile.ZipFile(b) as zb:
             if za.namelist() != zb.namelist():
                 return f"entries {za.namelist()} != {zb.namelist()}"
-            unequal = [
-                entry
-                for entry in za.namelist()
-                if MEMORY_ADDRESS.sub(b"", za.read(entry)) != MEMORY_ADDRESS.sub(b"", zb.read(entry))
-            ]
+            unequal = [e for e in za.namelist() if not _zip_entries_equal(e, za.read(e), zb.read(e))]
         return f"entries {unequal} differ" if unequal else None
     if name.endswith(".npz"):
         with np.load(a) as left, np.load(b) as right:
