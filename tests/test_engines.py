@@ -135,3 +135,20 @@ def test_group_key_says_which_specs_share_one_program() -> None:
     assert group_key(suite.spec("CartPole-v1", "constant", 0, {"n_epochs": 3}, engine="jax")) != key
     assert group_key(suite.spec("CartPole-v0", "constant", 0, engine="jax")) is None
     assert group_key(suite.spec("CartPole-v1", "constant", 0)) is None  # sb3
+
+
+def test_the_table_names_every_engine_and_each_keeps_its_protocol() -> None:
+    """``ENGINE_TABLE`` has an entry for every engine a spec may name; the jax engine trains groups, the
+    sb3 engine does not (so the runner calls its ``train`` once per spec)."""
+    from clipdecay.engines import ENGINE_TABLE, engine, get_train_group
+    from clipdecay.engines.base import GroupEngine
+    from clipdecay.spec import ENGINES
+
+    assert list(ENGINE_TABLE) == list(ENGINES)
+    for name in ENGINES:
+        loaded = engine(name)
+        assert callable(loaded.check_spec) and callable(loaded.train), name
+    assert isinstance(engine("jax"), GroupEngine) and get_train_group("jax") is engine("jax").train_group
+    assert not isinstance(engine("sb3"), GroupEngine) and get_train_group("sb3") is None
+    with pytest.raises(ValueError, match="engine: expected one of"):
+        engine("torchrl")

@@ -103,6 +103,13 @@ def test_the_core_cli_trains_on_sb3(core_venv: Path, tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+def test_the_core_cli_lists_every_suite_without_the_extras(core_venv: Path) -> None:
+    done = run([str(core_venv / "clipdecay"), "list"], "clipdecay list in the core install", 300)
+    for suite in ("paper:", "mujoco:", "quick:"):  # the PyBullet and MuJoCo suites load without their extras
+        assert suite in done.stdout, f"{suite} missing from clipdecay list:\n{done.stdout[-2000:]}"
+
+
+@pytest.mark.slow
 def test_the_jax_engine_without_its_extra_is_a_one_line_error(core_venv: Path, tmp_path: Path) -> None:
     out = tmp_path / "runs"
     args = ["train", "--env", "CartPole-v1", "--schedule", "exponential", "--engine", "jax", "--out", str(out)]
