@@ -63,13 +63,14 @@ def test_the_cache_is_private_filled_turned_off_by_variable_and_flag_and_changes
     assert sorted(p.name for p in cache.iterdir()) == entries, "a second run of the same programs added entries"
     assert differences(cold, warm) == []
 
+    # (other libraries may keep caches of their own in XDG_CACHE_HOME: matplotlib its font list)
     no_cache = train(tmp_path / "off", tmp_path / "xdg-off", variable="0")
-    assert not (tmp_path / "xdg-off").exists(), f"{ENV_VAR}=0 still made a cache directory"
+    assert not (tmp_path / "xdg-off" / "clipdecay").exists(), f"{ENV_VAR}=0 still made a cache directory"
     assert differences(cold, no_cache) == []
 
     train(tmp_path / "flag", tmp_path / "xdg-flag", flag=True)
-    assert not (tmp_path / "xdg-flag").exists(), "--no-compile-cache still made a cache directory"
+    assert not (tmp_path / "xdg-flag" / "clipdecay").exists(), "--no-compile-cache still made a cache directory"
 
     elsewhere = tmp_path / "elsewhere" / "cache"
     train(tmp_path / "moved", tmp_path / "xdg-moved", variable=str(elsewhere))
-    assert any(elsewhere.iterdir()) and not (tmp_path / "xdg-moved").exists()
+    assert any(elsewhere.iterdir()) and not (tmp_path / "xdg-moved" / "clipdecay").exists()
