@@ -22,7 +22,14 @@ ROOT = Path(__file__).resolve().parents[1]
 TRAIN = ["train", "--env", "CartPole-v1", "--schedule", "exponential", "--seed", "0"]
 LINEAR = ["train", "--env", "CartPole-v1", "--schedule", "linear"]  # {type: linear, initial: 0.2}: no other field
 JAX = [*TRAIN, "--engine", "jax"]
-KL_BAND = ["--set", "clip_range.type=kl-adaptive", "--set", "clip_range.kl_low=0.05", "--set", "clip_range.kl_high=0.01"]
+KL_BAND = [
+    "--set",
+    "clip_range.type=kl-adaptive",
+    "--set",
+    "clip_range.kl_low=0.05",
+    "--set",
+    "clip_range.kl_high=0.01",
+]
 
 # (case id, arguments without --out, a piece the message must hold)
 IN_PROCESS = [
@@ -45,12 +52,20 @@ IN_PROCESS = [
     ("alpha above 1", [*TRAIN, "--set", "clip_range.alpha=1.5"], "alpha: expected a number in (0, 1]"),
     ("negative clip", [*TRAIN, "--set", "clip_range.initial=-0.1"], "initial: expected a value > 0"),
     ("negative learning rate", [*TRAIN, "--set", "learning_rate=-0.001"], "learning_rate: expected a number > 0"),
-    ("kl-adaptive learning rate", [*TRAIN, "--set", "learning_rate={type: kl-adaptive, initial: 0.1}"], "no learning-rate schedule"),
+    (
+        "kl-adaptive learning rate",
+        [*TRAIN, "--set", "learning_rate={type: kl-adaptive, initial: 0.1}"],
+        "no learning-rate schedule",
+    ),
     ("bad kl-adaptive band", [*LINEAR, *KL_BAND], "kl_high: expected a value >= 0.05"),
     ("batch above rollout", [*TRAIN, "--set", "batch_size=100000"], "batch_size (100000) is larger than a rollout"),
     ("batch not dividing on jax", [*JAX, "--set", "batch_size=100"], "batch_size: 100 does not divide"),
     ("gSDE on discrete", [*TRAIN, "--set", "use_sde=true"], "use_sde: gSDE needs a continuous (Box) action space"),
-    ("custom class on jax", [*LINEAR, "--engine", "jax", "--set", "clip_range.type=user_schedules:SquareRootClip"], "only the sb3 engine runs"),
+    (
+        "custom class on jax",
+        [*LINEAR, "--engine", "jax", "--set", "clip_range.type=user_schedules:SquareRootClip"],
+        "only the sb3 engine runs",
+    ),
     ("class not found", [*TRAIN, "--set", "clip_range.type=user_schedules:NoSuchClip"], "has no class 'NoSuchClip'"),
     ("clip beyond float32 on jax", [*JAX, "--set", "clip_range.initial=1.0e+39"], "outside float32's range"),
     ("time feature on jax env", [*JAX, "--set", "time_feature=true"], "time_feature"),
@@ -83,7 +98,12 @@ MISSING_EXTRA = [
         "the MuJoCo task Hopper-v5 needs the mujoco extra: pip install 'clipdecay[mujoco]'",
     ),
     ("ray extra", "ray", ["run", "quick", "--executor", "ray"], "--executor ray needs the ray extra"),
-    ("tensorboard extra", "tensorboard", [*TRAIN, "--tensorboard", "{out}/tb"], "--tensorboard needs the tensorboard extra"),
+    (
+        "tensorboard extra",
+        "tensorboard",
+        [*TRAIN, "--tensorboard", "{out}/tb"],
+        "--tensorboard needs the tensorboard extra",
+    ),
 ]
 
 BLOCKER = textwrap.dedent(
@@ -147,7 +167,17 @@ def test_a_missing_extra_is_one_line_naming_the_pip_command(blocked, args, line,
 def test_an_unreachable_ray_cluster_is_exit_2_and_fast(tmp_path) -> None:
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")])}
-    command = [sys.executable, "-m", "clipdecay.cli", "run", "quick", "--executor", "ray", "--ray-address", "127.0.0.1:1"]
+    command = [
+        sys.executable,
+        "-m",
+        "clipdecay.cli",
+        "run",
+        "quick",
+        "--executor",
+        "ray",
+        "--ray-address",
+        "127.0.0.1:1",
+    ]
     try:
         done = subprocess.run([*command, "--out", str(out)], env=env, capture_output=True, text=True, timeout=120)
     except subprocess.TimeoutExpired:

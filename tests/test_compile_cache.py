@@ -13,9 +13,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from run_files import differences
 
 from clipdecay.engines.compile_cache import ENV_VAR, cache_directory
+from run_files import differences
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = [
@@ -38,10 +38,20 @@ def train(out: Path, xdg_cache_home: Path, *, variable: str | None = None, flag:
     """One CLI run in a process of its own with ``XDG_CACHE_HOME`` (and ``CLIPDECAY_JAX_CACHE`` when
     given) set; its run directory."""
     env = {k: v for k, v in os.environ.items() if k != ENV_VAR}
-    env.update(XDG_CACHE_HOME=str(xdg_cache_home), PYTHONPATH=os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")]))
+    env.update(
+        XDG_CACHE_HOME=str(xdg_cache_home), PYTHONPATH=os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")])
+    )
     if variable is not None:
         env[ENV_VAR] = variable
-    command = [sys.executable, "-m", "clipdecay.cli", *RUN, "--out", str(out), *(["--no-compile-cache"] if flag else [])]
+    command = [
+        sys.executable,
+        "-m",
+        "clipdecay.cli",
+        *RUN,
+        "--out",
+        str(out),
+        *(["--no-compile-cache"] if flag else []),
+    ]
     done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, f"clipdecay train failed (exit {done.returncode}):\n{done.stderr[-3000:]}"
     return out / RUN_DIR

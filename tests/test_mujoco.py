@@ -7,7 +7,6 @@ from clipdecay.engines import get_check_spec, get_train
 from clipdecay.schedules import ExponentialClip
 from clipdecay.spec import load_suite
 
-
 TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]
 TINY = {"n_steps": 64, "batch_size": 32, "n_epochs": 2, "total_timesteps": 128, "eval_freq": 128, "eval_episodes": 1}
 
