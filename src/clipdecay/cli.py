@@ -15,10 +15,16 @@ from pathlib import Path
 from typing import Any
 
 from clipdecay import rundir, runner
+from clipdecay.engines import compile_cache, engine
+from clipdecay.extras import MissingExtra, needs
 from clipdecay.schedules import schedule_types_help
 from clipdecay.spec import SpecError, load_suite, packaged_suites, parse_overrides
 
 DEFAULT_OUT = Path("runs")
+NO_COMPILE_CACHE_HELP = (
+    f"jax engine: compile in every process, without JAX's persistent cache (default: cached in "
+    f"$XDG_CACHE_HOME/clipdecay/jax; {compile_cache.ENV_VAR}=0 turns it off too, a path moves it)"
+)
 
 
 class UsageError(Exception):
@@ -42,6 +48,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--tensorboard", type=Path, metavar="DIR", help="also write SB3's TensorBoard logs here")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
+    train.add_argument("--no-compile-cache", action="store_true", help=NO_COMPILE_CACHE_HELP)
 
     run = commands.add_parser(
         "run", help="run a suite's grid (envs x schedules x seeds) on local cores or a Ray cluster; resumable"
@@ -64,6 +71,7 @@ def _parser() -> argparse.ArgumentParser:
         "--gym-packages", nargs="+", default=[], metavar="MODULE", help="modules that register extra Gymnasium ids"
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar (one line per finished run still)")
+    run.add_argument("--no-compile-cache", action="store_true", help=NO_COMPILE_CACHE_HELP)
 
     listing = commands.add_parser(
         "list", help="the packaged suites and the schedule types, or the runs of one suite and their status"
@@ -141,17 +149,11 @@ def _train(args: argparse.Namespace) -> int:
     if args.env not in suite.tasks:
         print(f"note: {args.env} is not a task of suite {suite.name!r}; using the suite's defaults", file=sys.stderr)
     if args.tensorboard is not None:
-        try:
+        with needs("tensorboard", "--tensorboard"):
             import tensorboard  # noqa: F401
-        except ImportError:
-            raise UsageError(
-                "--tensorboard needs the tensorboard package: pip install 'clipdecay[tensorboard]'"
-            ) from None
 
-    from clipdecay.engines import get_check_spec, get_train
-
-    engine_train = get_train(spec.engine)
-    get_check_spec(spec.engine)(spec)  # what the engine cannot run is an error before anything is created
+    trainer = engine(spec.engine)
+    trainer.check_spec(spec)  # what the engine cannot run is an error before anything is created
     run_dir = spec.run_dir(args.out)
     if rundir.prepare(run_dir, spec.to_json()):
         print(f"already done: {run_dir} (delete it to train again)")
@@ -161,7 +163,7 @@ def _train(args: argparse.Namespace) -> int:
     progress = None if bar is None else functools.partial(_show_update, bar)
     try:
         extra = {} if args.tensorboard is None else {"tensorboard_log": args.tensorboard}
-        engine_train(spec, run_dir, progress=progress, **extra)
+        trainer.train(spec, run_dir, progress=progress, **extra)
     except Exception as err:
         print(
             f"clipdecay: run failed: {type(err).__name__}: {err} (traceback in {run_dir / rundir.RESULT_FILE})",
@@ -202,10 +204,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.ray_address is not None and args.executor != "ray":
         raise UsageError("--ray-address needs --executor ray")
     if args.executor == "ray":
-        try:
+        with needs("ray", "--executor ray"):
             import ray  # noqa: F401
-        except ImportError:
-            raise UsageError("--executor ray needs Ray: pip install 'clipdecay[ray]'") from None
         if args.ray_address is not None:
             runner.check_ray_address(args.ray_address)  # before the engines load: fails in seconds
     try:
@@ -215,7 +215,8 @@ def _run(args: argparse.Namespace) -> int:
     suite = load_suite(args.suite)
     seeds = args.seed_list if args.seed_list is not None else (range(args.seeds) if args.seeds else None)
     specs = suite.expand(args.envs, args.schedules, seeds, parse_overrides(args.set), args.engine)
-    _check_engines_import({spec.engine for spec in specs})
+    for name in sorted({spec.engine for spec in specs}):
+        engine(name)  # imported now, so that a missing extra is an error before any work starts
     summary = runner.run_grid(
         specs,
         args.out,
@@ -227,19 +228,6 @@ def _run(args: argparse.Namespace) -> int:
     )
     print(summary.describe())
     return summary.exit_code
-
-
-def _check_engines_import(engines: set[str]) -> None:
-    """Import each engine now, so a missing extra is a usage error before any work starts."""
-    from clipdecay.engines import get_train
-
-    for engine in sorted(engines):
-        try:
-            get_train(engine)
-        except ImportError as err:
-            raise UsageError(
-                f"engine {engine!r} cannot be imported ({err}): pip install 'clipdecay[{engine}]'"
-            ) from None
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -295,10 +283,12 @@ def _report(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if getattr(args, "no_compile_cache", False):
+        compile_cache.turn_off()
     command = {"train": _train, "run": _run, "list": _list, "report": _report, "compress": _compress}[args.command]
     try:
         return command(args)
-    except (UsageError, SpecError, rundir.RunDirMismatch, ValueError) as err:
+    except (UsageError, SpecError, rundir.RunDirMismatch, MissingExtra, ValueError) as err:
         print(f"clipdecay: error: {err}", file=sys.stderr)
         return 2
 

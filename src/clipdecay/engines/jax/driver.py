@@ -29,8 +29,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from clipdecay import rundir
-from clipdecay.engines import GROUP_VARYING_FIELDS, eval_every
-from clipdecay.engines.jax import ppo
+from clipdecay.engines import compile_cache
+from clipdecay.engines.base import GROUP_VARYING_FIELDS, eval_every
+from clipdecay.engines.jax import ppo, schedules
 from clipdecay.engines.jax.adapters import config_from_spec, eval_key, member_of
 from clipdecay.engines.jax.envs import is_jax_env, make_jax_env
 from clipdecay.engines.jax.files import RunFiles
@@ -69,10 +70,10 @@ def check_spec(spec: RunSpec) -> None:
         ppo.check_minibatches(spec.n_steps, spec.n_envs, spec.batch_size)
     except ValueError as err:
         raise ValueError(f"batch_size: {err}") from None
-    for field, schedule in (("clip_range", spec.clip_schedule()), ("learning_rate", spec.learning_rate_schedule())):
+    for field, schedule in (("clip_range", spec.clip_range), ("learning_rate", spec.learning_rate)):
         if not isinstance(schedule, float) and not is_builtin(schedule):
             raise ValueError(
-                f"{field}.type: {getattr(spec, field)['type']} is a user's class, which only the sb3 engine runs: "
+                f"{field}.type: {schedule.type_name} is a user's class, which only the sb3 engine runs: "
                 "the jax engine compiles a schedule as data, so it takes one of the built-in types "
                 f"{sorted(SCHEDULE_TYPES)} (clipdecay list shows their parameters)"
             )
@@ -219,6 +220,7 @@ def _train(
     check_group(specs)
     if updates_per_call is not None and updates_per_call < 1:
         raise ValueError(f"updates_per_call: {updates_per_call} is not a positive number of updates")
+    compile_cache.configure()  # before the process's first compile
     versions = library_versions()
     host = not is_jax_env(specs[0].env_id)
     files = [
@@ -241,9 +243,11 @@ def _train(
 
 
 CALL_FLOP = 5e10
-"""The gradient-step work of one compiled call: about a second on this project's 2-core Xeon, where
-XLA runs the PPO grad steps at 50-60 GFLOP/s on one thread (docs/jax_engine.md, "Speed"); the
-rollout and the evaluations add to it, so a call takes about 1-2 s there."""
+"""The gradient-step work of one compiled call. The rule: a call lasts long enough that its dispatch
+costs nothing and short enough (a second or two) for the progress bar, Ctrl-C between calls and the
+runner to see a run move; the rollout and the evaluations come on top of its gradient steps.
+``benchmarks/roofline.py`` times an update's gradient steps and rollout apart on the real shapes
+(its results in ``benchmarks/measured/``), from which the rate behind this figure is read."""
 
 
 def default_updates_per_call(config: ppo.Config, n_members: int, n_updates: int) -> int:
@@ -290,7 +294,7 @@ def _compiled(
     and the program's conds on it stay branches (a batched predicate would make them selects).
     """
     program = ppo.make_train(config, make_jax_env(env_id), eval_episodes)
-    schedule = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), ppo.schedule_params(1.0))
+    schedule = schedules.shapes()
     key = jax.ShapeDtypeStruct((2,), jnp.uint32)
     member = ppo.Member(key, jax.ShapeDtypeStruct((), jnp.int32), schedule, schedule)
     init = jax.jit(program.init).lower(member).compile()
