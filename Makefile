@@ -19,8 +19,10 @@ $(STAMP): pyproject.toml Makefile
 	$(BIN)/python -m pip install --quiet -e '.[all,test]'
 	touch $(STAMP)
 
+# Every core (pytest-xdist); tests that must not share the machine with each other, such as the Ray
+# executor's, carry one xdist_group and run on one worker. The unit tier alone: pytest -m "not slow".
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadgroup
 
 # The quick suite on every core; finished runs are skipped, so an interrupted `make reproduce`
 # picks up where it stopped.
@@ -32,7 +34,7 @@ reproduce: $(STAMP)
 # The classic-control part of the paper's grid (CartPole-v1, Acrobot-v1, Pendulum-v0; 3 schedules x
 # 10 seeds; both suites) on the jax engine, and its report checked cell by cell against the committed
 # results/report/table1.csv. About 45 minutes on two cores at the jax engine's measured group speeds
-# (README, "The jax engine: speed"); resumable like `reproduce`.
+# (docs/performance.md); resumable like `reproduce`.
 reproduce-classic: $(STAMP)
 	$(BIN)/clipdecay run paper --envs CartPole-v1 Acrobot-v1 Pendulum-v0 --seeds 10 --engine jax --out $(OUT)
 	$(BIN)/clipdecay run paper-modern --envs CartPole-v1 Acrobot-v1 Pendulum-v0 --seeds 10 --engine jax --out $(OUT)

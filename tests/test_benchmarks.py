@@ -96,6 +96,7 @@ def test_pin_cores_keeps_threads_made_before_it_on_the_cores() -> None:
     assert done.stdout.split() == ["1", "2"], done.stdout
 
 
+@pytest.mark.slow
 def test_pin_cores_refuses_once_the_jax_backend_has_started() -> None:
     """Pinned after the backend starts, XLA's thread pools stay sized for every core and time-share the
     one left: a measurement that is not what it says, so it is an error that says to pin first."""
@@ -110,6 +111,7 @@ def test_pin_cores_refuses_once_the_jax_backend_has_started() -> None:
     assert "Pin first" in done.stdout, done.stdout
 
 
+@pytest.mark.slow
 def test_a_measurement_process_is_pinned_before_it_starts_jax() -> None:
     """``engine_speed.measure(cores=1, ...)`` runs in a spawned process that imports engine_speed; if that
     import started JAX's backend, the pin in its initializer would be refused (the test above)."""
@@ -121,6 +123,7 @@ def test_a_measurement_process_is_pinned_before_it_starts_jax() -> None:
     assert "1 cores usable" in done.stdout, done.stdout
 
 
+@pytest.mark.slow
 def test_roofline_refuses_a_host_stepped_task() -> None:
     """A task without a compiled rollout is a usage error, not a silent row."""
     env = _env()
@@ -135,6 +138,7 @@ def test_roofline_refuses_a_host_stepped_task() -> None:
     assert "HopperBulletEnv-v0" in done.stderr
 
 
+@pytest.mark.slow
 def test_bullet_speed_smoke() -> None:
     """bullet_speed.py on a few hundred Hopper steps: one row, with positive times and a ratio."""
     done = subprocess.run(

@@ -17,6 +17,7 @@ def _library_env(env_id: str) -> gym.Env:
     return gym.make(env_id)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", WALKERS)
 def test_walker_steps_exactly_as_the_library_through_resets(env_id: str) -> None:
     library, ours = _library_env(env_id), make_env(env_id)

@@ -55,6 +55,7 @@ def test_list_names_each_suites_tasks_and_schedules(capsys) -> None:
     )
 
 
+@pytest.mark.slow
 def test_train_without_seed_runs_seed_0(tmp_path: Path) -> None:
     arguments = ["train", "--env", "CartPole-v1", "--schedule", "linear", "--suite", "quick", "--timesteps", "256"]
     assert main([*arguments, "--out", str(tmp_path), "--quiet"]) == 0

@@ -152,6 +152,7 @@ def test_a_bad_input_is_exit_2_in_a_few_lines_and_writes_nothing(args, needle, t
     assert_clean_failure(code, captured.out + captured.err, out, needle.replace("{empty}", str(empty)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("blocked", "args", "line"), [case[1:] for case in MISSING_EXTRA], ids=[case[0] for case in MISSING_EXTRA]
 )
@@ -164,6 +165,7 @@ def test_a_missing_extra_is_one_line_naming_the_pip_command(blocked, args, line,
     assert done.stderr.strip().splitlines()[-1].startswith(f"clipdecay: error: {line}"), done.stderr
 
 
+@pytest.mark.slow
 def test_an_unreachable_ray_cluster_is_exit_2_and_fast(tmp_path) -> None:
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")])}

@@ -81,6 +81,7 @@ def _copy_of_the_documents(tmp_path: Path) -> Path:
     return tmp_path
 
 
+@pytest.mark.slow
 def test_a_number_edited_by_hand_is_found_and_rewritten(tmp_path: Path) -> None:
     root = _copy_of_the_documents(tmp_path)
     results = root / "docs" / "results.md"

@@ -36,6 +36,7 @@ def run_dir(tmp_path, schedule: str = "exponential", seed: int = 0, suite: str =
     return tmp_path / suite / "sb3" / "CartPole-v1" / schedule / f"seed_{seed}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("schedule", "formula", "end"),
     [
@@ -93,6 +94,7 @@ def episode_table(directory):
     return rundir.read_monitor(directory)[["r", "l", "timestep", "env"]]
 
 
+@pytest.mark.slow
 def test_same_seed_same_numbers(tmp_path) -> None:
     spec = load_suite("quick").spec("CartPole-v1", "linear", 3, {"total_timesteps": 3072})
     train(spec, tmp_path / "a")
@@ -107,6 +109,7 @@ def test_same_seed_same_numbers(tmp_path) -> None:
     assert not episode_table(tmp_path / "a").equals(episode_table(tmp_path / "c"))
 
 
+@pytest.mark.slow
 def test_evaluation_is_logged_and_never_changes_training(tmp_path) -> None:
     quick = load_suite("quick")
     with_eval = quick.spec(
@@ -184,6 +187,7 @@ def test_rerun_skips_done_and_refuses_another_spec(tmp_path, capsys) -> None:
     assert "total_timesteps: 1024 -> 2048" in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_an_incomplete_run_is_redone_from_scratch(tmp_path) -> None:
     assert cli_train(tmp_path, "--timesteps", "1024") == 0
     directory = run_dir(tmp_path)

@@ -23,6 +23,7 @@ SB3_SCALARS = {
 }
 
 
+@pytest.mark.slow
 def test_tensorboard_shows_both_engines_side_by_side(tmp_path) -> None:
     pytest.importorskip("tensorboard", reason="tensorboard is installed by `make` (the tensorboard extra)")
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -96,6 +97,7 @@ def _train_both(tmp_path, setting: str, timesteps: int) -> dict:
     return updates
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(SCHEDULES))
 def test_both_engines_use_the_same_clip_range_at_every_update(tmp_path, name) -> None:
     updates = _train_both(tmp_path, f"clip_range={SCHEDULES[name]}", 8 * 32 * 5)  # 5 updates

@@ -144,6 +144,7 @@ def test_unknown_id_names_the_known_ones() -> None:
         make_jax_env("MountainCar-v0")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", JAX_ENV_IDS)
 def test_steps_match_gymnasium(env_id: str) -> None:
     """300 re-synced steps (episodes reset as they end), then one free-running episode start."""
@@ -191,6 +192,7 @@ def lasting_action(env_id: str, obs: np.ndarray, rng: np.random.Generator) -> np
     return rng.uniform(-2.0, 2.0, size=(1,)).astype(np.float32)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", JAX_ENV_IDS)
 def test_episode_ends_by_time_limit_as_truncated(env_id: str) -> None:
     env, step = jax_env(env_id)
@@ -348,6 +350,7 @@ class Recorder(VecEnvWrapper):
         return obs, rewards, dones, infos
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("norm_obs", "norm_reward"), [(True, True), (True, False), (False, True)])
 def test_normalization_matches_vecnormalize(norm_obs: bool, norm_reward: bool) -> None:
     """A random-action Acrobot-v1 stream (4 envs, 1200 steps: every slot ends an episode) through SB3's

@@ -186,6 +186,7 @@ def test_distributions_against_sb3(kind) -> None:
     np.testing.assert_allclose(ppo.mode(ours), sb3.mode().numpy(), rtol=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("suite_name", "env_id", "schedule", "overrides"),
     [

@@ -3,7 +3,7 @@ the extras it lacks.
 
 This builds the wheel (``python -m build``), makes a venv with ``python3.11 -m venv``, installs
 torch 2.13.0 first (the CPU build, as the Makefile does) and then the wheel, whose core dependencies
-come from the package index. It takes minutes, most of them pip's.
+come from the package index. About a minute, most of it pip's.
 """
 
 from __future__ import annotations
@@ -74,7 +74,9 @@ def core_venv(tmp_path_factory: pytest.TempPathFactory) -> Path:
     assert len(wheels) == 1, f"expected one wheel in {dist}, found {[w.name for w in wheels]}"
     venv = base / "venv"
     run([python311, "-m", "venv", str(venv)], "making the venv", 120)
-    pip = [str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet"]
+    # --no-compile: pip's bytecode compilation of torch's files was most of this fixture's minutes;
+    # Python compiles what the tests import on first use instead
+    pip = [str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet", "--no-compile"]
     run([*pip, TORCH], f"pip install {TORCH}", 1200)
     run([*pip, str(wheels[0])], "pip install of the wheel", 1200)
     return venv / "bin"

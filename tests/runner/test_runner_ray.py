@@ -16,6 +16,9 @@ from runner_grids import jax_grid, returns, same_run, tiny_grid, wait_for
 from clipdecay import runner
 from clipdecay.spec import load_suite
 
+# one Ray instance at a time: under pytest-xdist these tests share one worker (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("ray")
+
 
 @pytest.mark.slow
 def test_ray_executor_on_a_local_ray_instance_matches_the_local_executor(tmp_path, local_grid) -> None:
@@ -108,6 +111,7 @@ def test_run_grid_on_an_unreachable_ray_address_raises_before_anything_is_create
     assert not ray.is_initialized() and not any(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 def test_an_unreachable_ray_address_is_a_one_line_error_and_creates_nothing(tmp_path) -> None:
     with unreachable_address() as address:
         out = tmp_path / "grid"
