@@ -1,5 +1,6 @@
-"""Inputs of the analysis tests: hand-made clipdecay run directories, zoo log folders and tiny score
-tables with known answers (shared by the test files of the analysis modules)."""
+"""Inputs of the analysis tests: hand-made clipdecay run directories, zoo log folders, tiny score
+tables with known answers, and pre-registrations with per-run tables for the confirmatory round
+(shared by the test files of the analysis modules)."""
 
 from __future__ import annotations
 
@@ -181,3 +182,91 @@ def pendulum_summary() -> pd.DataFrame:
             for s, m in (("constant", -200.0), ("linear", -150.0), ("exponential", -180.0))
         ]
     )
+
+
+# The header of a pre-registration's yaml block: two seed ranges, the hypotheses to follow.
+PREREG_HEADER = """runs: confirmatory
+exploratory: results
+engine: jax
+alpha: 0.05
+correction: holm
+power: 0.8
+seeds:
+  fresh: [100, 104]
+  short: [100, 102]
+hypotheses:
+"""
+
+
+def write_prereg(tmp_path: Path, hypotheses: str, header: str = PREREG_HEADER) -> Path:
+    """A pre-registration document in ``tmp_path`` (another fenced block before its yaml block)."""
+    path = tmp_path / "prereg.md"
+    path.write_text(
+        f"# A pre-registration\n\n```sh\necho not yaml\n```\n\n```yaml\n{header}{hypotheses}```\n\nAfter.\n"
+    )
+    return path
+
+
+def flow(**fields: object) -> str:
+    """One hypothesis as a line of the yaml block, its fields in the order given."""
+    return "  - {" + ", ".join(f"{key}: {value}" for key, value in fields.items()) + "}\n"
+
+
+WELCH_FIELDS = {"claim": "lin-best", "suite": "s", "env": "E", "reading": "mean_all", "test": "welch"}
+WELCH = flow(id="A1", **WELCH_FIELDS, schedule="lin", versus="con", direction="greater", seeds="fresh")
+
+
+def runs_table(
+    cells: dict[tuple[str, str, str], list[float]], first_seed: int = 100, engine: str = "jax"
+) -> pd.DataFrame:
+    """A per-run table: ``cells`` maps (suite, env, schedule) to one reading per seed from ``first_seed``;
+    mean_all and last100 both take the reading."""
+    rows = [
+        {
+            "group": f"{suite}/{engine}",
+            "suite": suite,
+            "engine": engine,
+            "env_id": env,
+            "schedule": schedule,
+            "seed": first_seed + i,
+            "mean_all": value,
+            "last100": value,
+        }
+        for (suite, env, schedule), values in cells.items()
+        for i, value in enumerate(values)
+    ]
+    return pd.DataFrame(rows)
+
+
+LAST100_ON_E = {"suite": "s", "env": "E", "reading": "last100"}
+# fmt: off
+# Five hypotheses of every test on the runs of family_runs: B4 has one run in an arm, B5 compares suites.
+CONFIRMATORY_FAMILY = "".join(
+    [
+        flow(id="B1", **WELCH_FIELDS, schedule="lin", versus="con", direction="greater", seeds="fresh"),
+        flow(id="B2", claim="at-ten", **LAST100_ON_E, test="one-sample", schedule="con", value=10, direction="less",
+             seeds="fresh"),
+        flow(id="B3", claim="lin-fails-less", **LAST100_ON_E, test="fisher", schedule="lin", versus="con", threshold=5,
+             direction="less", seeds="fresh"),
+        flow(id="B4", **{**WELCH_FIELDS, "env": "F"}, schedule="lin", versus="con", direction="greater", seeds="fresh"),
+        flow(id="B5", **{**WELCH_FIELDS, "claim": "other-suite", "suite": "t"}, versus_suite="s", schedule="kl",
+             versus="con", direction="greater", seeds="short"),
+    ]
+)
+# fmt: on
+
+
+def family_runs() -> pd.DataFrame:
+    """The runs of ``CONFIRMATORY_FAMILY`` at seeds 100-105, with runs of another engine and a run without a reading."""
+    runs = runs_table(
+        {
+            ("s", "E", "lin"): [20.0, 21.0, 22.0, 23.0, 24.0],
+            ("s", "E", "con"): [1.0, 2.0, 3.0, 9.0, 10.0, 99.0],  # seed 105 lies outside the range
+            ("s", "F", "lin"): [5.0],  # one run: B4 cannot be tested
+            ("s", "F", "con"): [1.0, 2.0],
+            ("t", "E", "kl"): [30.0, 31.0, 32.0],
+        }
+    )
+    other_engine = runs_table({("s", "E", "lin"): [-1e6, -1e6, -1e6]}, engine="sb3")
+    no_reading = runs_table({("t", "E", "kl"): [np.nan]}, first_seed=103)
+    return pd.concat([runs, other_engine, no_reading], ignore_index=True)

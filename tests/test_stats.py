@@ -1,4 +1,5 @@
-"""clipdecay.analysis.stats: bootstrap intervals, normalization, IQM and probability of improvement on tiny inputs."""
+"""clipdecay.analysis.stats: bootstrap intervals, normalization, IQM and probability of improvement on tiny inputs;
+the one-sided tests on hand-computed values and against scipy, Wilson's interval and Holm's correction."""
 
 from __future__ import annotations
 
@@ -9,6 +10,9 @@ import pytest
 import scipy.stats
 
 from clipdecay.analysis import stats
+from clipdecay.analysis.stats import fisher_test, holm_adjust, one_sample_test, welch_test, wilson_interval
+
+Z = scipy.stats.norm.ppf(0.975)
 
 
 @pytest.mark.parametrize(
@@ -115,3 +119,81 @@ def test_interval_estimates_are_seeded_and_give_the_point_estimate() -> None:
     assert list(first) == ["a", "b"] and first["a"][0] == 3.5  # IQM of 0..7: the mean of 2..5
     for estimate, low, high in first.values():
         assert low <= estimate <= high
+
+
+# --- One-sided tests ------------------------------------------------------------------------------
+
+
+def test_wilson_interval_by_hand() -> None:
+    # k = 0, n = 10: centre = half-width = (z^2 / 2) / (n + z^2) = 0.138767, so [0, 0.277533]
+    assert wilson_interval(0, 10) == pytest.approx((0.0, (Z**2) / (10 + Z**2)), abs=1e-12)
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.277533), abs=1e-6)
+    # k = 5, n = 10: 0.5 -+ z / (n + z^2) * sqrt(n / 4 + z^2 / 4) = 0.5 -+ 0.263406
+    half = Z / (10 + Z**2) * math.sqrt(10 / 4 + Z**2 / 4)
+    assert wilson_interval(5, 10) == pytest.approx((0.5 - half, 0.5 + half), abs=1e-12)
+    assert wilson_interval(5, 10) == pytest.approx((0.236594, 0.763406), abs=1e-6)
+    with pytest.raises(ValueError, match="k = 3, n = 0; expected 0 <= k <= n and n >= 1"):
+        wilson_interval(3, 0)
+
+
+def test_holm_by_hand() -> None:
+    # sorted 0.005, 0.01, 0.03, 0.04 times 4, 3, 2, 1: 0.02, 0.03, 0.06, 0.04 -> running maximum 0.06
+    assert holm_adjust([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02], abs=1e-15)
+    assert holm_adjust([0.5, 0.6]).tolist() == [1.0, 1.0]  # capped at 1
+    adjusted = holm_adjust(np.random.default_rng(3).uniform(size=30))
+    raw = np.random.default_rng(3).uniform(size=30)
+    order = np.argsort(raw)
+    assert np.all(np.diff(adjusted[order]) >= 0) and np.all(adjusted >= raw) and np.all(adjusted <= 1)
+    with pytest.raises(ValueError, match="expected a list of numbers in"):
+        holm_adjust([0.1, float("nan")])
+
+
+def test_welch_test_by_hand_and_against_scipy() -> None:
+    x, y = [1.0, 2.0, 3.0, 4.0], [0.0, 0.0, 1.0, 1.0]
+    # means 2.5 and 0.5, variances 5/3 and 1/3: se = sqrt(5/12 + 1/12) = sqrt(1/2), Welch-Satterthwaite
+    # df = 0.5^2 / ((5/12)^2 / 3 + (1/12)^2 / 3) = 4.1538
+    se, df = math.sqrt(0.5), 0.25 / ((5 / 12) ** 2 / 3 + (1 / 12) ** 2 / 3)
+    result = welch_test(x, y, "greater")
+    assert result.estimate == pytest.approx(2.0)
+    assert result.p == pytest.approx(scipy.stats.t.sf(2.0 / se, df), rel=1e-10)
+    assert (result.ci_low, result.ci_high) == pytest.approx(
+        (2.0 - scipy.stats.t.ppf(0.975, df) * se, 2.0 + scipy.stats.t.ppf(0.975, df) * se), rel=1e-10
+    )
+    assert welch_test(x, y, "less").p == pytest.approx(1 - result.p, rel=1e-10)
+    assert welch_test(x, y, "greater").p == scipy.stats.ttest_ind(x, y, equal_var=False, alternative="greater").pvalue
+    with pytest.raises(ValueError, match="direction is 'above'; expected one of greater, less"):
+        welch_test(x, y, "above")
+
+
+def test_one_sample_test_by_hand() -> None:
+    x = [490.0, 496.0, 500.0, 498.0]  # mean 496, sd sqrt(56/3)
+    se = math.sqrt(56 / 3) / 2
+    result = one_sample_test(x, 500.0, "less")
+    assert result.estimate == pytest.approx(-4.0)
+    assert result.p == pytest.approx(scipy.stats.t.cdf(-4.0 / se, 3), rel=1e-10)
+    half = scipy.stats.t.ppf(0.975, 3) * se
+    assert (result.ci_low, result.ci_high) == pytest.approx((-4.0 - half, -4.0 + half), rel=1e-10)
+
+
+def test_a_sample_with_no_spread_follows_the_prereg_rule() -> None:
+    assert one_sample_test([500.0] * 5, 500.0, "less").p == 1.0  # the mean equals the value
+    assert one_sample_test([499.0] * 5, 500.0, "less").p == 0.0  # strictly on the tested side
+    assert one_sample_test([501.0] * 5, 500.0, "less").p == 1.0  # on the other side
+    flat = one_sample_test([500.0] * 5, 500.0, "less")
+    assert (flat.estimate, flat.ci_low, flat.ci_high) == (0.0, 0.0, 0.0)
+    assert welch_test([2.0, 2.0], [1.0, 1.0], "greater").p == 0.0
+    assert welch_test([1.0, 1.0], [1.0, 1.0], "greater").p == 1.0
+
+
+def test_fisher_test_by_hand() -> None:
+    # 0 of 10 failed against 5 of 10: P(no failure among the first arm's 10 of 20 runs with 5 failures)
+    # = C(15, 10) / C(20, 10) = 3003 / 184756
+    result = fisher_test(0, 10, 5, 10, "less")
+    assert result.p == pytest.approx(3003 / 184756, rel=1e-10)
+    assert result.estimate == pytest.approx(-0.5)
+    # Newcombe's hybrid interval from the Wilson intervals [0, 0.277533] and [0.236594, 0.763406]
+    (lx, ux), (ly, uy) = wilson_interval(0, 10), wilson_interval(5, 10)
+    assert result.ci_low == pytest.approx(-0.5 - math.hypot(0.0 - lx, uy - 0.5), rel=1e-12)
+    assert result.ci_high == pytest.approx(-0.5 + math.hypot(ux - 0.0, 0.5 - ly), rel=1e-12)
+    assert (result.ci_low, result.ci_high) == pytest.approx((-0.763406, -0.117367), abs=1e-6)
+    assert fisher_test(0, 10, 5, 10, "greater").p == pytest.approx(1.0)

@@ -14,9 +14,10 @@ A small flat API of functions over runs, arrays and DataFrames (``docs/analysis.
 The modules, each importing only from those below it (pyproject.toml's import-linter contracts):
 ``report`` (``build_report``) > ``build`` (groups, sections, the document's contents) > ``render``
 (Markdown, HTML, CSV, LaTeX) and ``figures`` > ``document`` (the document model) and ``table``
-(Table 1's cells) > ``claims`` > ``comparisons`` (the report's comparison tables) > ``stats``
-(primitives) and ``metrics`` > ``load`` (run directories) > ``zoo`` (rl-zoo3 / SB3 logs) > ``runs``
-(the ``Run`` record).
+(Table 1's cells) > ``claims`` and ``confirmatory`` (the pre-registered round's tables) >
+``comparisons`` (the report's comparison tables) and ``preregistration`` (the pre-registration's
+yaml block) > ``stats`` (primitives), ``metrics`` and ``power`` (of the one-sided tests) > ``load``
+(run directories) > ``zoo`` (rl-zoo3 / SB3 logs) > ``runs`` (the ``Run`` record).
 
 The analysis reads files only; it never imports an engine.
 """

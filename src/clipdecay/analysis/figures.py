@@ -11,6 +11,8 @@
   bar per interval, a tick at the point estimate.
 * ``authors_figure``: one task, one panel per schedule: our mean last-100 curve with its band and
   the paper authors' single run on top.
+* ``stability_figure``: the confirmatory round's estimate and interval of each hypothesis on the first
+  n fresh seeds, beside the exploratory draw's (``confirmatory.stability_table``).
 
 ``save_figure`` writes PNG and SVG. Figures are ``matplotlib.figure.Figure`` objects bound to the Agg
 canvas, so no GUI backend is touched and importing this module changes no global backend.
@@ -19,6 +21,7 @@ canvas, so no GUI backend is touched and importing this module changes no global
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -29,6 +32,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from clipdecay.analysis.confirmatory import NOT_TESTED
 from clipdecay.analysis.metrics import metric
 from clipdecay.analysis.runs import Run
 from clipdecay.analysis.stats import columnwise_mean_ci
@@ -282,6 +286,64 @@ def improvement_figure(aggregates: pd.DataFrame, title: str) -> Figure | None:
     axes.flat[-1].set_xlabel("P(X > Y)")
     fig.suptitle(title)
     fig.tight_layout()
+    return fig
+
+
+def _panel_title(row: pd.Series) -> str:
+    versus = row["versus"] if isinstance(row["versus"], str) else f"{row['value']:g}"
+    return f"{row['id']} {row['env'].split('-')[0]} {row['suite']}\n{row['schedule']} vs {versus}, {row['reading']}"
+
+
+def stability_figure(table: pd.DataFrame, columns: int = 6) -> Figure:
+    """The confirmatory round's verdict stability (``confirmatory.stability_table``), one small panel per
+    hypothesis.
+
+    Each panel shows the exploratory estimate (grey, left) and the confirmatory estimates at each n
+    (blue), with their 95% intervals, and 0 as a dashed line; the arrow in the title is the tested side.
+
+    :param table: ``stability_table``'s result.
+    :param columns: panels per row.
+    """
+    ids = list(dict.fromkeys(table["id"]))
+    rows = math.ceil(len(ids) / columns)
+    fig = _agg_figure(2.3 * columns, 2.0 * rows)
+    width, height = fig.get_size_inches()  # margins in inches: room for the shared axis labels
+    fig.subplots_adjust(
+        left=0.75 / width, right=0.99, bottom=0.7 / height, top=1 - 0.5 / height, wspace=0.35, hspace=0.75
+    )
+    axes = fig.subplots(rows, columns, squeeze=False).ravel()
+    for ax, hypothesis_id in zip(axes, ids, strict=False):
+        panel = table[table["id"] == hypothesis_id].reset_index(drop=True)
+        positions = np.arange(len(panel))
+        for draw, color in (("exploratory", "0.55"), ("confirmatory", "tab:blue")):
+            points = panel[(panel["draw"] == draw) & panel["estimate"].notna()]
+            ax.errorbar(
+                positions[points.index],
+                points["estimate"].to_numpy(),
+                yerr=[
+                    (points["estimate"] - points["ci_low"]).to_numpy(),
+                    (points["ci_high"] - points["estimate"]).to_numpy(),
+                ],
+                fmt="o",
+                color=color,
+                markersize=3,
+                capsize=2,
+                linewidth=1,
+            )
+        ax.axhline(0, color="black", linestyle="--", linewidth=0.7)
+        if panel["estimate"].isna().all():
+            ax.text(0.5, 0.5, NOT_TESTED, transform=ax.transAxes, ha="center", va="center", fontsize=7)
+        ax.set_xticks(
+            positions,
+            ["expl." if d == "exploratory" else str(s) for d, s in zip(panel["draw"], panel["size"], strict=True)],
+        )
+        arrow = "↑" if panel["direction"].iloc[0] == "greater" else "↓"
+        ax.set_title(f"{_panel_title(panel.iloc[0])} {arrow}", fontsize=7)
+        ax.tick_params(labelsize=6)
+    for ax in axes[len(ids) :]:
+        ax.set_axis_off()
+    fig.supxlabel("seeds per arm (first n fresh seeds; expl. = exploratory draw)", fontsize=8)
+    fig.supylabel("estimate with 95% interval", fontsize=8)
     return fig
 
 

@@ -6,14 +6,18 @@
 * ``table1_markdown``, ``table1_html``, ``table1_latex``: Table 1 of one group, each cell our mean,
   its 95% bootstrap interval and n beside the paper's value, bold where best.
 * ``write_csvs``: named DataFrames as CSV files.
+* ``text_cells`` and ``rounded_numbers``: a table of numbers as text to a few significant digits (for
+  Markdown and HTML) and rounded to the same digits (for CSV), as the confirmatory tables are shown.
 """
 
 from __future__ import annotations
 
 import base64
 import html
-from collections.abc import Callable, Mapping, Sequence
+import math
+from collections.abc import Callable, Collection, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -275,3 +279,50 @@ def write_csvs(out_dir: Path, tables: Mapping[str, tuple[str, pd.DataFrame]]) ->
         frame.to_csv(out_dir / name, index=False)
         written[kind] = out_dir / name
     return written
+
+
+# --- Numbers to significant digits ----------------------------------------------------------------
+
+SIGNIFICANT_DIGITS = 4
+P_DIGITS = 3  # p-values and levels
+
+
+def _digits(column: str, p_columns: Collection[str]) -> int:
+    return P_DIGITS if column in p_columns else SIGNIFICANT_DIGITS
+
+
+def _cell_text(value: Any, digits: int) -> str:
+    if value is None or value is pd.NA or (isinstance(value, float) and math.isnan(value)):
+        return ""
+    if isinstance(value, bool | np.bool_):
+        return "yes" if value else "no"
+    if isinstance(value, float | np.floating):
+        return f"{value:.{digits}g}"
+    return str(value)
+
+
+def text_cells(frame: pd.DataFrame, p_columns: Collection[str] = ()) -> pd.DataFrame:
+    """The table as text: numbers to 4 significant digits (those of ``p_columns`` to 3), booleans as
+    yes / no, missing values empty.
+
+    :param frame: the table.
+    :param p_columns: the columns holding p-values and levels.
+    """
+    return pd.DataFrame(
+        {column: [_cell_text(v, _digits(column, p_columns)) for v in frame[column]] for column in frame.columns},
+        columns=frame.columns,
+    )
+
+
+def rounded_numbers(frame: pd.DataFrame, p_columns: Collection[str] = ()) -> pd.DataFrame:
+    """The table with its float columns rounded to 4 significant digits (those of ``p_columns`` to 3), for CSV.
+
+    :param frame: the table.
+    :param p_columns: the columns holding p-values and levels.
+    """
+    out = frame.copy()
+    for column in out.columns:
+        if pd.api.types.is_float_dtype(out[column]):
+            digits = _digits(column, p_columns)
+            out[column] = out[column].map(lambda v, d=digits: float(f"{v:.{d}g}") if pd.notna(v) else v)
+    return out

@@ -6,6 +6,9 @@
   probability of improvement, and their stratified bootstrap intervals (runs resampled within each
   task, 2,000 resamples, seeded), as rliable (Agarwal et al. 2021) defines them.
 * Over a learning curve's seeds: a bootstrap band of the mean at every grid point.
+* One-sided tests with their two-sided 95% intervals (the pre-registration's, ``docs/preregistration.md``):
+  Welch's t-test, the one-sample t-test, Fisher's exact test on failure counts with Newcombe's interval
+  of the difference of rates, a proportion's Wilson interval, and Holm's step-down adjusted p-values.
 
 The report-shaped tables built from these are in ``comparisons``. Every bootstrap is seeded
 (``seed``), so a report is the same each time it is built from the same runs.
@@ -13,7 +16,9 @@ The report-shaped tables built from these are in ``comparisons``. Every bootstra
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Hashable, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -24,6 +29,7 @@ BOOTSTRAP_REPS = 10_000
 AGGREGATE_REPS = 2_000
 DEFAULT_SEED = 0
 TIED_TASK_SCORE = 0.5  # the normalized score of every run of a task where all runs scored the same
+DIRECTIONS = ("greater", "less")  # the sides a one-sided test looks at (scipy's ``alternative``)
 
 
 def bootstrap_mean_ci(
@@ -275,3 +281,138 @@ def columnwise_mean_ci(
         rng=np.random.default_rng(seed),
     )
     return mean, np.asarray(result.confidence_interval.low), np.asarray(result.confidence_interval.high)
+
+
+# --- One-sided tests ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class OneSidedResult:
+    """A one-sided test's outcome.
+
+    :param estimate: the effect (a difference of means or of failure rates, or a mean minus the tested value).
+    :param ci_low: the lower end of its two-sided 95% interval.
+    :param ci_high: the upper end.
+    :param p: the one-sided p-value.
+    """
+
+    estimate: float
+    ci_low: float
+    ci_high: float
+    p: float
+
+
+def _check_direction(direction: str) -> None:
+    if direction not in DIRECTIONS:
+        raise ValueError(f"direction is {direction!r}; expected one of {', '.join(DIRECTIONS)}")
+
+
+def _no_spread_p(estimate: float, direction: str) -> float:
+    """The prereg's rule for a sample with no spread: p = 0 strictly on the tested side, else 1."""
+    on_tested_side = estimate > 0 if direction == "greater" else estimate < 0
+    return 0.0 if on_tested_side else 1.0
+
+
+def welch_test(
+    x: Sequence[float], y: Sequence[float], direction: str, confidence: float = CONFIDENCE
+) -> OneSidedResult:
+    """Welch's one-sided t-test of ``mean(x) - mean(y)`` (``scipy.stats.ttest_ind``, ``equal_var=False``).
+
+    The estimate is the difference of means with its two-sided Welch interval (Welch-Satterthwaite
+    degrees of freedom). When neither arm has any spread, the prereg's one-sample rule is applied to the
+    difference: p = 1 when it is 0 or on the other side, 0 when strictly on the tested side.
+
+    :param x: the tested schedule's readings, one per seed (at least 2).
+    :param y: the comparison's readings (at least 2).
+    :param direction: ``greater`` (x above y) or ``less``.
+    :param confidence: coverage of the interval.
+    """
+    _check_direction(direction)
+    a, b = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    estimate = float(a.mean() - b.mean())
+    if np.ptp(a) == 0 and np.ptp(b) == 0:
+        return OneSidedResult(estimate, estimate, estimate, _no_spread_p(estimate, direction))
+    interval = scipy.stats.ttest_ind(a, b, equal_var=False).confidence_interval(confidence)
+    p = scipy.stats.ttest_ind(a, b, equal_var=False, alternative=direction).pvalue
+    return OneSidedResult(estimate, float(interval.low), float(interval.high), float(p))
+
+
+def one_sample_test(x: Sequence[float], value: float, direction: str, confidence: float = CONFIDENCE) -> OneSidedResult:
+    """The one-sided one-sample t-test of ``mean(x)`` against ``value`` (``scipy.stats.ttest_1samp``).
+
+    The estimate is ``mean(x) - value`` with its two-sided t interval. A sample with no spread gives
+    p = 1 when its mean equals the value or lies on the other side, 0 when strictly on the tested side
+    (the prereg's rule), and an interval of one point.
+
+    :param x: the readings, one per seed (at least 2).
+    :param value: the value tested against.
+    :param direction: ``greater`` (mean above the value) or ``less``.
+    :param confidence: coverage of the interval.
+    """
+    _check_direction(direction)
+    sample = np.asarray(x, dtype=float)
+    estimate = float(sample.mean() - value)
+    if np.ptp(sample) == 0:
+        return OneSidedResult(estimate, estimate, estimate, _no_spread_p(estimate, direction))
+    interval = scipy.stats.ttest_1samp(sample, value).confidence_interval(confidence)
+    p = scipy.stats.ttest_1samp(sample, value, alternative=direction).pvalue
+    return OneSidedResult(estimate, float(interval.low - value), float(interval.high - value), float(p))
+
+
+def wilson_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """The Wilson score interval of a proportion ``k / n`` (``scipy.stats.binomtest``, no continuity correction).
+
+    :param k: successes (here: failed runs).
+    :param n: trials (runs), at least 1.
+    :param confidence: coverage of the interval.
+    """
+    if n < 1 or not 0 <= k <= n:
+        raise ValueError(f"wilson_interval: k = {k}, n = {n}; expected 0 <= k <= n and n >= 1")
+    interval = scipy.stats.binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return (float(interval.low), float(interval.high))
+
+
+def fisher_test(
+    failed_x: int, n_x: int, failed_y: int, n_y: int, direction: str, confidence: float = CONFIDENCE
+) -> OneSidedResult:
+    """Fisher's one-sided exact test of failure rate x against rate y (``scipy.stats.fisher_exact``).
+
+    The table is ``[[failed_x, n_x - failed_x], [failed_y, n_y - failed_y]]``; ``less`` looks for x
+    failing less often. The estimate is ``failed_x / n_x - failed_y / n_y``, its interval Newcombe's
+    hybrid score interval, built from the two rates' Wilson intervals (Newcombe 1998, method 10).
+
+    :param failed_x: failed runs of the tested schedule.
+    :param n_x: its runs.
+    :param failed_y: failed runs of the comparison.
+    :param n_y: its runs.
+    :param direction: ``greater`` (x fails more often) or ``less``.
+    :param confidence: coverage of the interval.
+    """
+    _check_direction(direction)
+    (low_x, high_x), (low_y, high_y) = (
+        wilson_interval(failed_x, n_x, confidence),
+        wilson_interval(failed_y, n_y, confidence),
+    )
+    rate_x, rate_y = failed_x / n_x, failed_y / n_y
+    estimate = rate_x - rate_y
+    low = estimate - math.hypot(rate_x - low_x, high_y - rate_y)
+    high = estimate + math.hypot(high_x - rate_x, rate_y - low_y)
+    table = [[failed_x, n_x - failed_x], [failed_y, n_y - failed_y]]
+    p = scipy.stats.fisher_exact(table, alternative=direction).pvalue
+    return OneSidedResult(float(estimate), float(low), float(high), float(p))
+
+
+def holm_adjust(p: Sequence[float]) -> np.ndarray:
+    """Holm's step-down adjusted p-values, capped at 1: the i-th smallest of m p-values becomes
+    ``max over j <= i of (m - j + 1) p_(j)``.
+
+    :param p: raw p-values of the whole family, each in [0, 1].
+    """
+    raw = np.asarray(p, dtype=float)
+    if raw.ndim != 1 or np.any(~np.isfinite(raw)) or np.any((raw < 0) | (raw > 1)):
+        raise ValueError(f"holm_adjust: p is {raw.tolist()}; expected a list of numbers in [0, 1]")
+    order = np.argsort(raw, kind="stable")
+    steps = raw[order] * (raw.size - np.arange(raw.size))
+    adjusted = np.empty_like(raw)
+    adjusted[order] = np.minimum(np.maximum.accumulate(steps), 1.0)
+    return adjusted
