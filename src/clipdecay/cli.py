@@ -95,6 +95,13 @@ def _parser() -> argparse.ArgumentParser:
         metavar="TABLE1_CSV",
         help="a table1.csv of an earlier report: says per cell whether our mean lies inside its interval",
     )
+    report.add_argument(
+        "--preregistered",
+        type=Path,
+        metavar="PREREG_MD",
+        help="a pre-registration (docs/preregistration.md): its hypotheses tested on the runs of its runs root, "
+        "in a confirmatory section before the exploratory ones",
+    )
     compress = commands.add_parser(
         "compress", help="gzip the CSV files of every finished run under a directory (to commit results small)"
     )
@@ -285,6 +292,7 @@ def _report(args: argparse.Namespace) -> int:
             schedule_labels=labels,
             authors=args.authors,
             reference=args.reference,
+            preregistered=args.preregistered,
         )
     except ReportInputError as err:  # its message starts with the option's name
         raise UsageError(f"--{err}") from None

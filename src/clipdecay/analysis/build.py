@@ -7,6 +7,9 @@
 * ``document``: the report as one list of blocks (``document``), each section a table built here
   with the prose note that says how to read it; ``render`` writes it as Markdown and HTML.
 * ``csv_tables``: the tables of the CSV files.
+
+With a pre-registration, the confirmatory section (``confirmatory_section``) opens the document and
+its tables join the CSV files; every other section is exploratory.
 """
 
 from __future__ import annotations
@@ -43,6 +46,12 @@ from clipdecay.analysis.comparisons import (
     run_percentiles,
     summarize,
     versus_baseline,
+)
+from clipdecay.analysis.confirmatory_section import (
+    ConfirmatoryAnalysis,
+    confirmatory_blocks,
+    confirmatory_csv_tables,
+    write_confirmatory_figure,
 )
 from clipdecay.analysis.document import Block, Contents, Figure, Heading, Paragraph, Table, Table1, anchor_of
 from clipdecay.analysis.metrics import METRIC_NAMES, METRICS, metrics_table
@@ -129,7 +138,8 @@ class ReportContents:
     """What one report shows, computed once by ``build_report``; each format renders all of it.
 
     ``authors``: the paper authors' runs (None without them); ``reference_check``: our cells against
-    the reference table (``table.reference_check``; None without a reference).
+    the reference table (``table.reference_check``; None without a reference); ``confirmatory``: the
+    pre-registered round (None without a pre-registration).
     """
 
     loaded: LoadedRuns
@@ -138,6 +148,7 @@ class ReportContents:
     differences: pd.DataFrame
     authors: LoadedRuns | None = None
     reference_check: pd.DataFrame | None = None
+    confirmatory: ConfirmatoryAnalysis | None = None
 
 
 def analyze_group(
@@ -216,6 +227,7 @@ def analyze(
     seed: int = DEFAULT_SEED,
     reps: int = BOOTSTRAP_REPS,
     aggregate_reps: int = AGGREGATE_REPS,
+    confirmatory: ConfirmatoryAnalysis | None = None,
 ) -> ReportContents:
     """Everything the report shows, computed once (no figures yet: ``write_figures``).
 
@@ -225,6 +237,7 @@ def analyze(
     :param seed: seed of every bootstrap.
     :param reps: resamples of the per-cell bootstrap.
     :param aggregate_reps: resamples of the stratified bootstraps (IQM, probability of improvement).
+    :param confirmatory: the pre-registered round (``confirmatory_section.analyze_confirmatory``); None without one.
     """
     runs_table = metrics_table(loaded.runs)
     analyses = []
@@ -257,6 +270,7 @@ def analyze(
             if reference is None
             else reference_check(pd.concat([a.cells for a in analyses], ignore_index=True), reference)
         ),
+        confirmatory=confirmatory,
     )
 
 
@@ -270,6 +284,8 @@ def write_figures(contents: ReportContents, figure_dir: Path) -> None:
         analysis.figures = _write_figures(analysis, figure_dir)
         if contents.authors is not None:
             analysis.authors_figures = _write_authors_figures(analysis, contents.authors.runs, figure_dir)
+    if contents.confirmatory is not None:
+        write_confirmatory_figure(contents.confirmatory, figure_dir)
 
 
 def table1_caption(analysis: GroupAnalysis) -> str:
@@ -586,9 +602,11 @@ def document(contents: ReportContents) -> list[Block]:
     """The report as one list of blocks; ``render.markdown_document`` and ``render.html_document`` write
     the same list.
 
-    It opens with its answer: the verdict on each of the paper's claims in each group
-    (``claims_summary``), then a table of contents, then the groups in the study's order
-    (``study_order``), the differences between groups, the reference check and the run inventory.
+    It opens with its answer: with a pre-registration the confirmatory section
+    (``confirmatory_section.confirmatory_blocks``), then the verdict on each of the paper's claims in each
+    group (``claims_summary``, labelled exploratory when a confirmatory section precedes it), then a table
+    of contents, then the groups in the study's order (``study_order``), the differences between groups,
+    the reference check and the run inventory.
 
     :param contents: the report's contents, figures written (``analyze``, ``write_figures``).
     """
@@ -602,7 +620,8 @@ def document(contents: ReportContents) -> list[Block]:
             f"{len(loaded.excluded)} excluded (listed under Excluded runs).",
             code=(str(loaded.root),),
         ),
-        _section_heading(SUMMARY_HEADING),
+        *(confirmatory_blocks(contents.confirmatory) if contents.confirmatory is not None else ()),
+        _section_heading(SUMMARY_HEADING if contents.confirmatory is None else f"{SUMMARY_HEADING} (exploratory)"),
         Paragraph(SUMMARY_NOTE, note=True),
     ]
     unjudged = [analysis.group for analysis in analyses if analysis.group not in summary.columns]
@@ -776,7 +795,7 @@ def _verdict_counts(verdicts: Sequence[str]) -> str:
 def csv_tables(contents: ReportContents) -> dict[str, tuple[str, pd.DataFrame]]:
     """The report's CSV files: per kind (``csv`` for table1.csv, else ``<name>_csv``), the file name
     and its table; ``differences.csv`` with several groups, ``authors_percentiles.csv`` with the
-    authors' runs, ``reference_check.csv`` with a reference.
+    authors' runs, ``reference_check.csv`` with a reference, the confirmatory tables with a pre-registration.
 
     :param contents: the report's contents (``analyze``).
     """
@@ -811,4 +830,6 @@ def csv_tables(contents: ReportContents) -> dict[str, tuple[str, pd.DataFrame]]:
         tables["authors_csv"] = ("authors_percentiles.csv", _concat([a.authors for a in analyses], PERCENTILE_COLUMNS))
     if contents.reference_check is not None:
         tables["reference_csv"] = ("reference_check.csv", contents.reference_check)
+    if contents.confirmatory is not None:
+        tables.update(confirmatory_csv_tables(contents.confirmatory))
     return tables

@@ -302,9 +302,10 @@ def stability_figure(table: pd.DataFrame, columns: int = 6) -> Figure:
     (blue), with their 95% intervals, and 0 as a dashed line; the arrow in the title is the tested side.
 
     :param table: ``stability_table``'s result.
-    :param columns: panels per row.
+    :param columns: panels per row (at most one per hypothesis).
     """
     ids = list(dict.fromkeys(table["id"]))
+    columns = max(1, min(columns, len(ids)))
     rows = math.ceil(len(ids) / columns)
     fig = _agg_figure(2.3 * columns, 2.0 * rows)
     width, height = fig.get_size_inches()  # margins in inches: room for the shared axis labels

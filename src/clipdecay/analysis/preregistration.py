@@ -118,7 +118,12 @@ def read_preregistration(path: Path) -> Preregistration:
     blocks = re.findall(r"^```ya?ml[ \t]*\n(.*?)^```", Path(path).read_text(), flags=re.MULTILINE | re.DOTALL)
     if len(blocks) != 1:
         raise ValueError(f"{path}: expected exactly one fenced ```yaml block, found {len(blocks)}")
-    return preregistration_from_mapping(yaml.safe_load(blocks[0]))
+    try:
+        data = yaml.safe_load(blocks[0])
+    except yaml.YAMLError as err:
+        problem = " ".join(str(err).split())
+        raise ValueError(f"{path}: the yaml block does not parse: {problem}") from None
+    return preregistration_from_mapping(data)
 
 
 def preregistration_from_mapping(data: Any) -> Preregistration:

@@ -8,7 +8,8 @@ computes every table (``build``), and writes (``render``):
   and the per-run inventory tables)
 * ``csv``:  ``table1.csv``, ``verdicts.csv``, ``aggregates.csv``, ``normalization_bounds.csv``,
   ``runs.csv``, ``excluded.csv``, ``versus_constant.csv``; with several groups ``differences.csv``; with ``authors``
-  ``authors_percentiles.csv``; with ``reference`` ``reference_check.csv``
+  ``authors_percentiles.csv``; with ``reference`` ``reference_check.csv``; with ``preregistered``
+  ``confirmatory.csv``, ``claims.csv``, ``power.csv``, ``stability.csv``, ``failure_rates.csv``
 * ``tex``:  ``table1.tex`` (one LaTeX table per group)
 
 Markdown and HTML are rendered from one document (``build.document``: headings, paragraphs, tables,
@@ -16,7 +17,9 @@ figures). Figures (PNG and SVG) always go to ``figures/``.
 
 Optional inputs: ``authors``, a folder of the paper authors' rl-zoo runs, drawn over our learning
 curves and placed among our seeds; ``reference``, a committed ``table1.csv`` whose intervals our
-means are checked against. Both are read and checked before anything is written.
+means are checked against; ``preregistered``, the pre-registration (``docs/preregistration.md``),
+whose hypotheses are tested on the runs of its ``runs`` root, in a confirmatory section that opens
+the report. Each is read and checked before anything is written.
 """
 
 from __future__ import annotations
@@ -35,8 +38,11 @@ from clipdecay.analysis.build import (
     table1_caption,
     write_figures,
 )
+from clipdecay.analysis.confirmatory_section import ConfirmatoryAnalysis, analyze_confirmatory
 from clipdecay.analysis.load import load_runs
+from clipdecay.analysis.preregistration import Preregistration, read_preregistration
 from clipdecay.analysis.render import html_document, markdown_document, table1_latex, write_csvs
+from clipdecay.analysis.runs import LoadedRuns
 from clipdecay.analysis.stats import AGGREGATE_REPS, BOOTSTRAP_REPS, DEFAULT_SEED
 from clipdecay.analysis.table import read_table1_csv
 
@@ -74,6 +80,7 @@ def build_report(
     schedule_labels: Mapping[str, str] | None = None,
     authors: Path | None = None,
     reference: Path | None = None,
+    preregistered: Path | None = None,
     seed: int = DEFAULT_SEED,
     reps: int = BOOTSTRAP_REPS,
     aggregate_reps: int = AGGREGATE_REPS,
@@ -88,18 +95,23 @@ def build_report(
         per group, their curves drawn on ours and their percentiles among our seeds.
     :param reference: a ``table1.csv`` of an earlier report: per cell, whether our mean lies
         inside its interval.
+    :param preregistered: a pre-registration (``docs/preregistration.md``): its hypotheses tested on the
+        runs under its ``runs`` root, the power from those under its ``exploratory`` root (both relative
+        to the current directory), in a confirmatory section before the exploratory ones.
     :param seed: seed of every bootstrap (the same runs give the same report).
     :param reps: resamples of the per-cell bootstrap intervals.
     :param aggregate_reps: resamples of the stratified bootstraps (IQM, probability of improvement).
     :returns: written files by kind: ``md`` (table.md), ``html`` (report.html), ``csv``
         (table1.csv), ``tex`` (table1.tex), the other CSV files as ``<name>_csv``, ``figures``.
-    :raises ReportInputError: ``authors`` is not a folder with a readable run, or ``reference``
-        is not a ``table1.csv``; raised before anything is written.
+    :raises ReportInputError: ``authors`` is not a folder with a readable run, ``reference``
+        is not a ``table1.csv``, or ``preregistered`` is not a valid pre-registration whose roots
+        are folders; raised before anything is written.
     :raises ValueError: an unknown format, or no readable run under ``runs_dir``.
     """
     chosen = parse_formats(formats)
     runs_dir, out_dir = Path(runs_dir), Path(out_dir)
     reference_table = _read_reference(Path(reference)) if reference is not None else None
+    prereg = _read_preregistered(Path(preregistered)) if preregistered is not None else None
     if authors is not None and not Path(authors).is_dir():
         raise ReportInputError("authors", authors, "not a directory" if Path(authors).exists() else "no such directory")
     loaded = load_runs(runs_dir, schedule_labels)
@@ -108,7 +120,8 @@ def build_report(
     authors_loaded = load_runs(Path(authors)) if authors is not None else None
     if authors_loaded is not None and not authors_loaded.runs:
         raise ReportInputError("authors", authors, f"no readable runs{excluded_summary(authors_loaded)}")
-    contents = analyze(loaded, authors_loaded, reference_table, seed, reps, aggregate_reps)
+    confirmatory = _confirmatory(prereg, Path(preregistered), runs_dir, loaded) if prereg is not None else None
+    contents = analyze(loaded, authors_loaded, reference_table, seed, reps, aggregate_reps, confirmatory)
 
     out_dir.mkdir(parents=True, exist_ok=True)
     figure_dir = out_dir / "figures"
@@ -138,3 +151,28 @@ def _read_reference(path: Path) -> pd.DataFrame:
         return read_table1_csv(path)
     except ValueError as err:
         raise ReportInputError("reference", path, str(err)) from None
+
+
+def _read_preregistered(path: Path) -> Preregistration:
+    """The pre-registration, checked, with its ``runs`` and ``exploratory`` roots existing folders."""
+    if not path.is_file():
+        raise ReportInputError("preregistered", path, "no such file")
+    try:
+        prereg = read_preregistration(path)
+    except ValueError as err:
+        raise ReportInputError("preregistered", path, str(err)) from None
+    for name in ("runs", "exploratory"):
+        root = Path(getattr(prereg, name))
+        if not root.is_dir():
+            problem = "not a directory" if root.exists() else "no such directory"
+            raise ReportInputError("preregistered", path, f"field '{name}' is '{root}': {problem}")
+    return prereg
+
+
+def _confirmatory(prereg: Preregistration, source: Path, runs_dir: Path, loaded: LoadedRuns) -> ConfirmatoryAnalysis:
+    """The confirmatory round on the runs of the pre-registration's roots (the exploratory root read once
+    when it is ``runs_dir``)."""
+    exploratory = Path(prereg.exploratory)
+    same = exploratory.resolve() == runs_dir.resolve()
+    exploratory_loaded = loaded if same else load_runs(exploratory)
+    return analyze_confirmatory(prereg, source, load_runs(Path(prereg.runs)), exploratory_loaded)
