@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from clipdecay.engines.compile_cache import ENV_VAR, cache_directory
+from clipdecay.engines.compile_cache import ENV_VAR, cache_directory, cpu_fingerprint
 from run_files import differences
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,12 +26,29 @@ RUN_DIR = Path("paper/jax/CartPole-v1/exponential/seed_0")
 
 
 def test_the_default_directory_is_the_user_cache_and_the_variable_moves_or_stops_it(monkeypatch, tmp_path) -> None:
-    assert cache_directory({"XDG_CACHE_HOME": str(tmp_path)}) == tmp_path / "clipdecay" / "jax"
+    cpu = cpu_fingerprint()
+    assert cache_directory({"XDG_CACHE_HOME": str(tmp_path)}) == tmp_path / "clipdecay" / "jax" / cpu
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
-    assert cache_directory({}) == tmp_path / "home" / ".cache" / "clipdecay" / "jax"
-    assert cache_directory({"XDG_CACHE_HOME": "", ENV_VAR: ""}) == tmp_path / "home" / ".cache" / "clipdecay" / "jax"
+    assert cache_directory({}) == tmp_path / "home" / ".cache" / "clipdecay" / "jax" / cpu
+    default = tmp_path / "home" / ".cache" / "clipdecay" / "jax" / cpu
+    assert cache_directory({"XDG_CACHE_HOME": "", ENV_VAR: ""}) == default
     assert cache_directory({ENV_VAR: "0", "XDG_CACHE_HOME": str(tmp_path)}) is None
-    assert cache_directory({ENV_VAR: str(tmp_path / "mine"), "XDG_CACHE_HOME": str(tmp_path)}) == tmp_path / "mine"
+    moved = {ENV_VAR: str(tmp_path / "mine"), "XDG_CACHE_HOME": str(tmp_path)}
+    assert cache_directory(moved) == tmp_path / "mine" / cpu
+
+
+def test_each_cpu_has_its_own_cache(tmp_path) -> None:
+    """Programs compiled for one CPU's instruction sets are never found by another's processes."""
+
+    def fingerprint(model: str, flags: str) -> str:
+        path = tmp_path / f"{model}-{flags}.txt".replace(" ", "_")
+        path.write_text(f"processor\t: 0\nmodel name\t: {model}\nflags\t\t: {flags}\n\nprocessor\t: 1\nflags : x\n")
+        return cpu_fingerprint(path)
+
+    assert fingerprint("AMD EPYC", "sse2 avx2 avx512f") == fingerprint("AMD EPYC", "avx512f sse2 avx2")
+    assert fingerprint("AMD EPYC", "sse2 avx2 avx512f") != fingerprint("AMD EPYC", "sse2 avx2")
+    assert fingerprint("AMD EPYC", "sse2 avx2") != fingerprint("Intel Xeon", "sse2 avx2")
+    assert len(cpu_fingerprint(tmp_path / "no-such-file")) == 12  # the machine type alone
 
 
 def train(out: Path, xdg_cache_home: Path, *, variable: str | None = None, flag: bool = False) -> Path:
@@ -54,16 +71,17 @@ def train(out: Path, xdg_cache_home: Path, *, variable: str | None = None, flag:
     ]
     done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, f"clipdecay train failed (exit {done.returncode}):\n{done.stderr[-3000:]}"
+    assert "cpu_aot_loader" not in done.stderr, f"XLA's loader logged its false alarm:\n{done.stderr[:3000]}"
     return out / RUN_DIR
 
 
 @pytest.mark.slow
 def test_the_cache_is_private_filled_turned_off_by_variable_and_flag_and_changes_no_file(tmp_path) -> None:
     home = tmp_path / "xdg"
-    cache = home / "clipdecay" / "jax"
+    cache = home / "clipdecay" / "jax" / cpu_fingerprint()
     cold = train(tmp_path / "cold", home)
     assert cache.is_dir(), f"no cache directory at {cache}"
-    for directory in (cache, cache.parent):
+    for directory in (cache, cache.parent, cache.parent.parent):
         mode = stat.S_IMODE(directory.stat().st_mode)
         assert mode == 0o700, f"{directory} has mode {oct(mode)}, expected 0o700"
     entries = sorted(p.name for p in cache.iterdir())
@@ -83,4 +101,4 @@ def test_the_cache_is_private_filled_turned_off_by_variable_and_flag_and_changes
 
     elsewhere = tmp_path / "elsewhere" / "cache"
     train(tmp_path / "moved", tmp_path / "xdg-moved", variable=str(elsewhere))
-    assert any(elsewhere.iterdir()) and not (tmp_path / "xdg-moved" / "clipdecay").exists()
+    assert any((elsewhere / cpu_fingerprint()).iterdir()) and not (tmp_path / "xdg-moved" / "clipdecay").exists()

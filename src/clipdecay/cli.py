@@ -293,6 +293,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if getattr(args, "no_compile_cache", False):
         compile_cache.turn_off()
+    compile_cache.quiet_loader_log()
     command = {"train": _train, "run": _run, "list": _list, "report": _report, "compress": _compress}[args.command]
     try:
         return command(args)

@@ -7,6 +7,19 @@ changes that: ``0`` turns the cache off, a path uses that directory instead. ``c
 ``clipdecay run`` take ``--no-compile-cache``, which sets the variable to ``0`` for the process and the
 worker processes it starts (not for Ray's workers, which the cluster starts: set the variable there).
 
+Programs are kept in a subdirectory per CPU (``cpu_fingerprint``: the machine type, model name and
+instruction-set flags). XLA compiles for the CPU it runs on, and jaxlib 0.10.1 only logs, and still
+runs, a cached program made for other CPU features, so a cache directory shared between machines (a
+home directory on a cluster) would otherwise hand one machine's AVX-512 code to another.
+
+jaxlib 0.10.1's loader also logs an error line of about 2 KB for every cached program it loads on CPUs
+whose compile-time features include LLVM's tuning flags ``+prefer-no-gather``/``+prefer-no-scatter``
+(AVX-512 machines; jax-ml/jax#38445, openxla/xla#44565): a false alarm, since those are no instruction
+set. While the cache is on, ``quiet_loader_log`` therefore sets ``TF_CPP_MIN_LOG_LEVEL=3`` (XLA's C++
+log: fatal lines only) unless the user set it; Python-level errors are raised as before. XLA reads the
+variable once, before JAX's first compile, so the CLI and the jax engine's package call it before they
+import JAX.
+
 A cached program is the same executable as a fresh compile, so a run's files are the same with and
 without the cache (``tests/test_compile_cache.py``). The settings are read at a process's first jax
 training (``configure``); JAX fixes its cache then.
@@ -17,7 +30,9 @@ This module imports no JAX at its top, so the CLI reads it without the jax extra
 from __future__ import annotations
 
 import functools
+import hashlib
 import os
+import platform
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -26,8 +41,28 @@ ENV_VAR = "CLIPDECAY_JAX_CACHE"
 OFF = "0"
 
 
+def cpu_fingerprint(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """12 hex digits naming this machine's CPU: its type, model name and instruction-set flags (the
+    first processor's lines of ``cpuinfo``; the machine type alone where there is no such file).
+
+    :param cpuinfo: the kernel's CPU description to read.
+    """
+    described = [platform.machine()]
+    try:
+        for line in cpuinfo.read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() in ("model name", "flags", "Features", "CPU implementer", "CPU part"):
+                described.append(f"{key.strip()}={' '.join(sorted(value.split()))}")
+            if not line.strip() and len(described) > 1:
+                break  # the first processor's block is enough: they are alike
+    except OSError:
+        pass
+    return hashlib.sha256("\n".join(described).encode()).hexdigest()[:12]
+
+
 def cache_directory(environ: Mapping[str, str] = os.environ) -> Path | None:
-    """The cache directory that ``environ`` asks for, or None when it turns the cache off.
+    """The cache directory that ``environ`` asks for, or None when it turns the cache off: the chosen
+    root (``CLIPDECAY_JAX_CACHE``, else the user's cache directory) with this CPU's subdirectory.
 
     :param environ: the environment to read ``CLIPDECAY_JAX_CACHE`` and ``XDG_CACHE_HOME`` from.
     """
@@ -35,9 +70,19 @@ def cache_directory(environ: Mapping[str, str] = os.environ) -> Path | None:
     if setting == OFF:
         return None
     if setting:
-        return Path(setting).expanduser()
-    base = environ.get("XDG_CACHE_HOME", "").strip()
-    return (Path(base) if base else Path.home() / ".cache") / "clipdecay" / "jax"
+        root = Path(setting).expanduser()
+    else:
+        base = environ.get("XDG_CACHE_HOME", "").strip()
+        root = (Path(base) if base else Path.home() / ".cache") / "clipdecay" / "jax"
+    return root / cpu_fingerprint()
+
+
+def quiet_loader_log() -> None:
+    """While the cache is on, keep XLA's C++ log to fatal lines (``TF_CPP_MIN_LOG_LEVEL=3``) unless the
+    user chose a level: the cache's loader logs a false alarm per cached program (module docstring).
+    Call it before JAX is imported; afterwards XLA has read the variable already."""
+    if cache_directory() is not None:
+        os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
 
 def turn_off() -> None:

@@ -4,6 +4,10 @@
 ``adapters.py`` turns a RunSpec into ``ppo``'s data; ``files.py`` writes a run through ``rundir``.
 """
 
-from clipdecay.engines.jax.driver import can_batch, check_spec, train, train_group
+from clipdecay.engines import compile_cache
+
+compile_cache.quiet_loader_log()  # before JAX is imported (engines/compile_cache.py)
+
+from clipdecay.engines.jax.driver import can_batch, check_spec, train, train_group  # noqa: E402
 
 __all__ = ["can_batch", "check_spec", "train", "train_group"]
