@@ -13,7 +13,7 @@ per body) and then the same arithmetic, in the same order and dtypes, as pybulle
 0.6.0's ``WalkerBase`` (``robot_locomotors.py``), so observations, rewards and terminations are
 bit-identical: ``tests/test_bullet.py`` steps the library's env and ours side by side through
 resets and compares every value exactly, and ``benchmarks/bullet_speed.py`` checks the same while it
-times them (README, "Measured").
+times them (docs/performance.md, "PyBullet: the env step").
 
 Only what was checked is changed: a robot whose class overrides either method (Humanoid, the
 flag-run humanoids), or any other version of pybullet_envs_gymnasium, keeps the library's methods.

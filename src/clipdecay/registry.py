@@ -91,7 +91,8 @@ def check_env_id(env_id: str) -> None:
 def make_env(env_id: str) -> gym.Env:
     """``gymnasium.make(env_id)`` of a checked id (``check_env_id``), its TimeLimit included. A
     PyBullet walker (Hopper, Walker2D, HalfCheetah, Ant) gets ``clipdecay.bullet``'s batched robot
-    methods: the same observations and rewards, bit for bit, in less time (README, "Measured").
+    methods: the same observations and rewards, bit for bit, in less time (docs/performance.md,
+    "PyBullet: the env step").
 
     :raises MissingExtra: for a PyBullet id without the bullet extra, a MuJoCo one without the mujoco extra.
     """

@@ -55,7 +55,7 @@ class Paragraph:
 @dataclass(frozen=True)
 class Table:
     """A table; ``detail``: a long per-run table that only ``report.html`` holds (``table.md`` is the
-    summary, README "The report")."""
+    summary, docs/usage.md, "The report")."""
 
     frame: pd.DataFrame
     detail: bool = False

@@ -98,8 +98,8 @@ def _local_worker(job: Job, gym_packages: Sequence[str], cores: set[int] | None)
     interrupt_once()
     try:
         # Pinned first, before JAX is imported: XLA sizes its CPU thread pool from the cores the
-        # process may use, so a pinned jax worker computes on its own cores only (README, "Running a
-        # grid").
+        # process may use, so a pinned jax worker computes on its own cores only (docs/usage.md,
+        # "Running a grid").
         if cores is not None:
             os.sched_setaffinity(0, cores)
         train_job(job, gym_packages)
