@@ -155,7 +155,7 @@ def aggregate_estimates(
     :param baseline: the schedule the others are compared against.
     :param reps: bootstrap resamples.
     :param confidence: coverage of the intervals.
-    :param seed: seed of numpy's global generator for the bootstrap.
+    :param seed: seed of the bootstrap's own generator (``stats.stratified_resamples``).
     :returns: rows of ``AGGREGATE_COLUMNS`` (empty when no task has every schedule), and the
         normalization bounds (``env_id, low, high``).
     """
