@@ -54,7 +54,9 @@ def test_each_cpu_has_its_own_cache(tmp_path) -> None:
 def train(out: Path, xdg_cache_home: Path, *, variable: str | None = None, flag: bool = False) -> Path:
     """One CLI run in a process of its own with ``XDG_CACHE_HOME`` (and ``CLIPDECAY_JAX_CACHE`` when
     given) set; its run directory."""
-    env = {k: v for k, v in os.environ.items() if k != ENV_VAR}
+    # as a user's shell: no cache setting, and no XLA log level (``import jax`` in this test process sets
+    # TF_CPP_MIN_LOG_LEVEL=1 in os.environ, which a child would inherit)
+    env = {k: v for k, v in os.environ.items() if k not in (ENV_VAR, "TF_CPP_MIN_LOG_LEVEL")}
     env.update(
         XDG_CACHE_HOME=str(xdg_cache_home), PYTHONPATH=os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")])
     )
