@@ -11,18 +11,19 @@ OUT    ?= runs
 install: $(STAMP)
 
 # torch is installed first, pinned, so that pip takes the CPU build and never the CUDA one that a
-# bare `torch` requirement would pull; pyproject.toml keeps a compatible range.
+# bare `torch` requirement would pull; pyproject.toml keeps a compatible range. --no-compile: Python
+# compiles a module on its first import instead of pip compiling every file of every package up front.
 $(STAMP): pyproject.toml Makefile
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e '.[all,test]'
+	$(BIN)/python -m pip install --quiet --no-compile torch==2.13.0
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[all,test]'
 	touch $(STAMP)
 
 # Every core (pytest-xdist); tests that must not share the machine with each other, such as the Ray
 # executor's, carry one xdist_group and run on one worker. The unit tier alone: pytest -m "not slow".
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n auto --dist loadgroup
+	$(BIN)/python -m pytest -q -n auto --dist loadgroup --durations=20
 
 # The quick suite on every core; finished runs are skipped, so an interrupted `make reproduce`
 # picks up where it stopped.
