@@ -38,6 +38,7 @@ from pathlib import Path
 
 import peers  # benchmarks/peers.py
 import roofline  # benchmarks/roofline.py: describe_machine
+from clipdecay.spec import load_suite
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "clipdecay.cli"]
@@ -79,8 +80,6 @@ def one_round(index: int, scratch: Path) -> dict[str, float]:
     run = Path("paper/jax/CartPole-v1/constant") / f"seed_{second_seed}"
     if result_without_wall(out / "second" / run) != result_without_wall(out / "off" / run):
         raise SystemExit(f"round {index}: the second run's result.json differs with and without the cache")
-    from clipdecay.spec import load_suite
-
     spec = load_suite("paper").spec("CartPole-v1", "constant", seed=second_seed, engine="jax")
     python = peers.ensure_venv("rejax")
     child = [str(python), str(Path(peers.__file__).resolve()), "--child", "rejax", "--members", "1"]
