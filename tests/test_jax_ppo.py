@@ -29,6 +29,7 @@ def small_config(**changes) -> ppo.Config:
         gae_lambda=0.95,
         ent_coef=0.01,
         vf_coef=0.5,
+        clip_range_vf=None,
         max_grad_norm=0.5,
         normalize_advantage=True,
         use_sde=False,
@@ -45,10 +46,11 @@ def small_config(**changes) -> ppo.Config:
     return ppo.Config(**{**fields, **changes})
 
 
+@pytest.mark.parametrize("clip_range_vf", [None, 0.1])
 @pytest.mark.parametrize("clip_range", [0.05, 0.2])
 @pytest.mark.parametrize("normalize_advantage", [True, False])
-def test_clipped_surrogate_against_a_loop(clip_range, normalize_advantage) -> None:
-    config = small_config(normalize_advantage=normalize_advantage)
+def test_clipped_surrogate_against_a_loop(clip_range, normalize_advantage, clip_range_vf) -> None:
+    config = small_config(normalize_advantage=normalize_advantage, clip_range_vf=clip_range_vf)
     network = ppo.ActorCritic(config)
     params = network.init(jax.random.PRNGKey(0), jnp.zeros((1, 3)))
     rng = np.random.default_rng(1)
@@ -57,7 +59,8 @@ def test_clipped_surrogate_against_a_loop(clip_range, normalize_advantage) -> No
     old_log_prob = np.log(rng.uniform(0.2, 0.8, size=6)).astype(np.float32)
     advantages = rng.normal(size=6).astype(np.float32)
     returns = rng.normal(size=6).astype(np.float32)
-    batch = ppo.Batch(obs, actions, np.zeros(6, np.float32), old_log_prob, advantages, returns)
+    old_values = rng.normal(scale=0.3, size=6).astype(np.float32)
+    batch = ppo.Batch(obs, actions, old_values, old_log_prob, advantages, returns)
     loss, info = ppo.ppo_loss(config, network, params, batch, jnp.float32(clip_range))
 
     latent, logits, _, values = (
@@ -75,6 +78,9 @@ def test_clipped_surrogate_against_a_loop(clip_range, normalize_advantage) -> No
         kl.append((ratio - 1) - math.log(ratio))
         entropies.append(-sum(math.exp(v) * v for v in log_p))
     policy_loss = -np.mean(surrogate)
+    if clip_range_vf is not None:  # SB3: the prediction moves at most clip_range_vf from the rollout's
+        values = old_values + np.clip(values - old_values, -clip_range_vf, clip_range_vf)
+        assert np.any(np.abs(network.apply(params, obs)[3] - old_values) > clip_range_vf), "no value was clipped"
     value_loss = np.mean((returns - values) ** 2)
     assert float(info.policy_loss) == pytest.approx(policy_loss, rel=1e-5, abs=1e-7)
     assert float(info.clip_fraction) == pytest.approx(np.mean(clipped))
@@ -195,7 +201,9 @@ def test_distributions_against_sb3(kind) -> None:
         # rl-zoo3's tuned Hopper: a Gaussian policy (log_std_init -2), ReLU, PyTorch's default init, an
         # entropy bonus, VecNormalize of observations and rewards, time-limit cuts bootstrapped; with
         # the whole rollout as the one minibatch, as above
-        pytest.param("mujoco", "Hopper-v5", "linear", {"batch_size": 512}, marks=pytest.mark.slow),
+        pytest.param("mujoco-zoo", "Hopper-v5", "linear", {"batch_size": 512}, marks=pytest.mark.slow),
+        # CleanRL's recipe: the value clip, the annealed learning rate, time-limit cuts terminal
+        pytest.param("mujoco", "Hopper-v5", "exponential", {"batch_size": 2048}, marks=pytest.mark.slow),
     ],
 )
 def test_whole_updates_equal_sb3_train_from_the_same_parameters_and_rollout(

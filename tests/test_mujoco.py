@@ -1,18 +1,37 @@
-"""The mujoco suite: each MuJoCo v5 task trains a few updates on both engines (jax: the host path)."""
+"""The mujoco suites: CleanRL's recipe (mujoco) and rl-zoo3's tuned entries (mujoco-zoo); each MuJoCo v5
+task trains a few updates on both engines (jax: the host path)."""
 
 import pytest
 
 from clipdecay import rundir
 from clipdecay.engines import get_check_spec, get_train
-from clipdecay.schedules import ExponentialClip
+from clipdecay.schedules import ExponentialClip, LinearClip
 from clipdecay.spec import load_suite
 
 TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]
 TINY = {"n_steps": 64, "batch_size": 32, "n_epochs": 2, "total_timesteps": 128, "eval_freq": 128, "eval_episodes": 1}
 
 
-def test_the_suite_is_rl_zoo3_s_tuned_ppo() -> None:
+def test_the_mujoco_suite_is_cleanrl_s_recipe() -> None:
+    """cleanrl/ppo_continuous_action.py's Args, as the suite file maps them onto RunSpec fields."""
     suite = load_suite("mujoco")
+    assert suite.tasks == tuple(TASKS) and suite.schedules == ("constant", "linear", "exponential")
+    for spec in suite.expand(seeds=[0]):
+        assert (spec.n_envs, spec.n_steps, spec.n_steps // spec.batch_size, spec.n_epochs) == (1, 2048, 32, 10)
+        assert spec.learning_rate == LinearClip(3e-4) and spec.learning_rate(0.0) == 0.0  # anneal_lr, to 0
+        assert (spec.gamma, spec.gae_lambda, spec.clip_range.initial, spec.clip_range_vf) == (0.99, 0.95, 0.2, 0.2)
+        assert (spec.ent_coef, spec.max_grad_norm, spec.vf_coef) == (0.0, 0.5, 0.25)  # 0.5 x CleanRL's 0.5 * mse
+        assert (spec.net_arch_pi, spec.net_arch_vf, spec.activation, spec.ortho_init) == ([64, 64], [64, 64], "tanh", True)
+        assert spec.normalize_obs and spec.normalize_reward and not spec.bootstrap_timeouts
+        assert spec.total_timesteps == 1_000_000
+    assert suite.seeds == 10
+    for engine in ("sb3", "jax"):
+        for spec in suite.expand(seeds=[0], engine=engine):
+            get_check_spec(engine)(spec)
+
+
+def test_the_zoo_suite_is_rl_zoo3_s_tuned_ppo() -> None:
+    suite = load_suite("mujoco-zoo")
     assert suite.tasks == tuple(TASKS) and suite.schedules == ("constant", "linear", "exponential")
     hopper = suite.spec("Hopper-v5", "exponential", 0)
     assert hopper.clip_range == ExponentialClip(0.2, alpha=0.99)  # its tuned clip_range
@@ -26,8 +45,9 @@ def test_the_suite_is_rl_zoo3_s_tuned_ppo() -> None:
 
 @pytest.mark.parametrize("engine", ["sb3", pytest.param("jax", marks=pytest.mark.slow)])  # jax: ~15 s of compiling
 @pytest.mark.parametrize("env_id", TASKS)
-def test_smoke(tmp_path, env_id, engine) -> None:
-    spec = load_suite("mujoco").spec(env_id, "exponential", 0, TINY, engine=engine)
+@pytest.mark.parametrize("suite", ["mujoco", "mujoco-zoo"])
+def test_smoke(tmp_path, suite, env_id, engine) -> None:
+    spec = load_suite(suite).spec(env_id, "exponential", 0, TINY, engine=engine)
     get_train(engine)(spec, spec.run_dir(tmp_path))
     directory = spec.run_dir(tmp_path)
     assert rundir.read_result(directory)["status"] == "done"

@@ -100,6 +100,15 @@ def test_spec_json_round_trip() -> None:
     assert spec.clip_range(0.0) == pytest.approx(0.4 * 0.99**100)
 
 
+@pytest.mark.parametrize("clip_range_vf", [None, 0.2])
+def test_a_field_added_later_is_written_only_when_set(clip_range_vf) -> None:
+    """A spec.json written before clip_range_vf existed lacks it; the same spec must still equal it."""
+    spec = load_suite("paper").spec("CartPole-v1", "linear", 0, {"clip_range_vf": clip_range_vf})
+    data = spec.to_json()
+    assert ("clip_range_vf" in data) == (clip_range_vf is not None)
+    assert RunSpec(**data) == spec and RunSpec(**data).clip_range_vf == clip_range_vf
+
+
 def test_other_gymnasium_id_takes_defaults() -> None:
     spec = load_suite("paper").spec("MountainCarContinuous-v0", "linear", 0)
     assert (spec.n_envs, spec.n_steps, spec.batch_size, spec.clip_range.initial) == (1, 2048, 64, 0.2)
@@ -128,6 +137,7 @@ def test_overrides() -> None:
         (["clip_range.initial=-1"], "--set clip_range: initial: expected a value > 0, got -1"),
         (["batch_size=100000"], "larger than a rollout"),
         (["activation=sigmoid"], "--set activation: Input should be 'tanh' or 'relu'"),
+        (["clip_range_vf=0"], "--set clip_range_vf: Input should be greater than 0"),
     ],
 )
 def test_bad_override_names_the_field(pairs, message) -> None:

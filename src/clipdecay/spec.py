@@ -46,6 +46,8 @@ from clipdecay.schedules import KLAdaptiveClip, Schedule, ScheduleError, UserSch
 ENGINES: tuple[str, ...] = ("sb3", "jax")
 """The training engines a spec may name; ``clipdecay.engines`` maps each to its module."""
 GRID_FIELDS = ("suite", "engine", "env_id", "schedule", "seed")
+WRITTEN_WHEN_SET: tuple[str, ...] = ("clip_range_vf",)
+"""RunSpec fields added after runs were committed; ``to_json`` leaves them out at their default."""
 
 
 class SpecError(ValueError):
@@ -88,6 +90,11 @@ class RunSpec(BaseModel):
     )
     ent_coef: float = Field(default=0.0, ge=0)
     vf_coef: float = Field(default=0.5, ge=0)
+    clip_range_vf: float | None = Field(
+        default=None,
+        gt=0,
+        description="clip the value prediction to within this of the rollout's (SB3's clip_range_vf); None: no clipping",
+    )
     max_grad_norm: float = Field(default=0.5, gt=0)
     normalize_advantage: bool = True
     use_sde: bool = False
@@ -174,7 +181,13 @@ class RunSpec(BaseModel):
         return Path(out) / self.suite / self.engine / self.env_id / self.schedule / f"seed_{self.seed}"
 
     def to_json(self) -> dict[str, Any]:
-        return self.model_dump(mode="json")
+        """Every field, except those of ``WRITTEN_WHEN_SET`` at their default: a ``spec.json`` written
+        before such a field existed stays equal to the spec that reads it today."""
+        data = self.model_dump(mode="json")
+        for name in WRITTEN_WHEN_SET:
+            if data[name] == RunSpec.model_fields[name].default:
+                del data[name]
+        return data
 
     def with_overrides(self, overrides: Mapping[str, Any], where: str = "--set") -> RunSpec:
         """A copy with ``overrides`` applied and validated again (``clip_range.alpha`` reaches into a mapping)."""

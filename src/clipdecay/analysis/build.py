@@ -718,7 +718,7 @@ def _section_heading(text: str) -> Heading:
     return Heading(text, 2, anchor=anchor_of(text))
 
 
-STUDY_SUITES: tuple[str, ...] = ("paper", "paper-modern", "schedules", "mujoco")
+STUDY_SUITES: tuple[str, ...] = ("paper", "paper-modern", "schedules", "mujoco", "mujoco-zoo")
 STUDY_ENGINES: tuple[str, ...] = ("jax", "sb3")
 
 

@@ -1,18 +1,41 @@
-# Gymnasium's MuJoCo v5 locomotion tasks, which today's PPO papers and libraries report (CleanRL,
-# rl-zoo3, Open RL Benchmark), with the paper's three schedules. Needs `pip install 'clipdecay[mujoco]'`.
+# Gymnasium's MuJoCo v5 locomotion tasks on CleanRL's PPO recipe, with the paper's three schedules.
+# Needs `pip install 'clipdecay[mujoco]'`.
 #
-# Hyperparameters: rl-zoo3 2.9.2, rl_zoo3/hyperparams/ppo.yml, the tuned entries Hopper-v4,
-# Walker2d-v4 and HalfCheetah-v4 (v5 has no entries of its own; v5 changes the model files' defaults
-# little). `normalize: true` there is VecNormalize of observations and rewards; policy_kwargs are
-# spelled out as fields; Walker2d-v4 gives none, so SB3's defaults (64x64 tanh). eps0 is each task's
-# tuned clip_range. Evaluation as rl-zoo3's train.py defaults: 5 episodes every 25,000 steps.
-# Time-limit cuts bootstrap the value, as SB3 >= 1.4 does.
+# The recipe is CleanRL's cleanrl/ppo_continuous_action.py (vwxyzjn/cleanrl, commit fe8d8a0), whose
+# Open RL Benchmark runs reach, at 1M steps on the v4 tasks, Hopper 2,383 +- 272, Walker2d
+# 2,288 +- 572 and HalfCheetah 1,443 +- 46 (3 seeds). Its arguments, as RunSpec fields:
+#   num_envs 1, num_steps 2048             -> n_envs 1, n_steps 2048
+#   num_minibatches 32, update_epochs 10   -> batch_size 2048 / 32 = 64, n_epochs 10
+#   learning_rate 3e-4, anneal_lr          -> learning_rate {type: linear, initial: 3e-4} (to 0)
+#   gamma 0.99, gae_lambda 0.95, norm_adv  -> the same (advantages normalized per minibatch)
+#   clip_coef 0.2, clip_vloss              -> the clip schedule's initial 0.2, clip_range_vf 0.2
+#   ent_coef 0, max_grad_norm 0.5          -> the same
+#   vf_coef 0.5 on 0.5 * the squared error -> vf_coef 0.25 on SB3's mean squared error (same gradient)
+#   64x64 tanh actor and critic, orthogonal init (sqrt 2; 0.01 actor head, 1.0 critic head), zero
+#   biases, state-independent log std starting at 0, Adam eps 1e-5 -> SB3's MlpPolicy defaults
+#   NormalizeObservation + clip 10, NormalizeReward(gamma) + clip 10 -> VecNormalize (clip 10 both)
+#   ClipAction                             -> SB3 clips Box actions before the env step
+#   a time-limit cut ends the episode (next_done = terminated or truncated) -> bootstrap_timeouts false
+#
+# What the engines do otherwise, and cannot avoid doing:
+# * The value clip is SB3's: the loss of the clipped prediction alone. CleanRL takes the larger of the
+#   clipped and unclipped losses.
+# * While the policy's clip range decays, the value clip stays at 0.2 (SB3's clip_range_vf is its own
+#   setting); CleanRL has one clip_coef for both, and no schedule for it.
+# * The learning rate is SB3's schedule, evaluated after each rollout: the first update uses
+#   3e-4 * (1 - 2048 / 1e6); CleanRL anneals before the rollout, from exactly 3e-4.
+# * SB3 trains while num_timesteps < total: 489 rollouts, 1,001,472 steps; CleanRL's 1M // 2048 = 488.
+# * VecNormalize resets its running return at any episode end; Gymnasium's NormalizeReward at a
+#   termination only.
+# * Gymnasium v5 tasks, where the Open RL Benchmark ran v4.
+# Evaluation, which CleanRL's training loop has none of, is rl-zoo3's default: 5 deterministic episodes
+# every 25,000 steps, on a copy of the normalization statistics.
 #
 # Both engines run it: sb3, and jax through its host-stepped path (MuJoCo is no JAX environment).
 name: mujoco
-description: Hopper, Walker2d and HalfCheetah v5 (MuJoCo) with rl-zoo3's tuned PPO, the paper's three schedules.
+description: Hopper, Walker2d and HalfCheetah v5 (MuJoCo) on CleanRL's PPO recipe, the paper's three schedules.
 engine: sb3
-seeds: 3
+seeds: 10
 
 schedules:
   constant: {type: constant}
@@ -22,55 +45,28 @@ schedules:
 defaults:
   total_timesteps: 1000000
   n_envs: 1
+  n_steps: 2048
+  batch_size: 64
+  n_epochs: 10
+  learning_rate: {type: linear, initial: 3.0e-4}
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range_vf: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.25
+  max_grad_norm: 0.5
+  net_arch_pi: [64, 64]
+  net_arch_vf: [64, 64]
+  activation: tanh
+  ortho_init: true
+  log_std_init: 0.0
   normalize_obs: true
   normalize_reward: true
-  bootstrap_timeouts: true
+  bootstrap_timeouts: false
   eval_freq: 25000
   eval_episodes: 5
 
 tasks:
-  Hopper-v5:
-    clip_range_initial: 0.2
-    batch_size: 32
-    n_steps: 512
-    gamma: 0.999
-    learning_rate: 9.80828e-05
-    ent_coef: 0.00229519
-    n_epochs: 5
-    gae_lambda: 0.99
-    max_grad_norm: 0.7
-    vf_coef: 0.835671
-    log_std_init: -2.0
-    ortho_init: false
-    activation: relu
-    net_arch_pi: [256, 256]
-    net_arch_vf: [256, 256]
-
-  Walker2d-v5:
-    clip_range_initial: 0.1
-    batch_size: 32
-    n_steps: 512
-    gamma: 0.99
-    learning_rate: 5.05041e-05
-    ent_coef: 0.000585045
-    n_epochs: 20
-    gae_lambda: 0.95
-    max_grad_norm: 1.0
-    vf_coef: 0.871923
-
-  HalfCheetah-v5:
-    clip_range_initial: 0.1
-    batch_size: 64
-    n_steps: 512
-    gamma: 0.98
-    learning_rate: 2.0633e-05
-    ent_coef: 0.000401762
-    n_epochs: 20
-    gae_lambda: 0.92
-    max_grad_norm: 0.8
-    vf_coef: 0.58096
-    log_std_init: -2.0
-    ortho_init: false
-    activation: relu
-    net_arch_pi: [256, 256]
-    net_arch_vf: [256, 256]
+  Hopper-v5: {clip_range_initial: 0.2}
+  Walker2d-v5: {clip_range_initial: 0.2}
+  HalfCheetah-v5: {clip_range_initial: 0.2}

@@ -35,6 +35,7 @@ def config_from_spec(
         gae_lambda=spec.gae_lambda,
         ent_coef=spec.ent_coef,
         vf_coef=spec.vf_coef,
+        clip_range_vf=spec.clip_range_vf,
         max_grad_norm=spec.max_grad_norm,
         normalize_advantage=spec.normalize_advantage,
         use_sde=spec.use_sde,

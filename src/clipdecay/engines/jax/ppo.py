@@ -70,6 +70,7 @@ class Config:
     gae_lambda: float
     ent_coef: float
     vf_coef: float
+    clip_range_vf: float | None
     max_grad_norm: float
     normalize_advantage: bool
     use_sde: bool
@@ -289,7 +290,11 @@ def ppo_loss(
     log_ratio = new_log_prob - batch.old_log_prob
     ratio = jnp.exp(log_ratio)
     policy_loss = -jnp.minimum(advantages * ratio, advantages * jnp.clip(ratio, 1 - clip_range, 1 + clip_range)).mean()
-    value_loss = jnp.mean((batch.returns - values) ** 2)  # clip_range_vf=None: no value clipping
+    if config.clip_range_vf is not None:
+        # PPO.train: the prediction is kept within clip_range_vf of the rollout's value. SB3 takes the
+        # loss of the clipped prediction alone, not the max of clipped and unclipped (CleanRL, PPO2)
+        values = batch.old_values + jnp.clip(values - batch.old_values, -config.clip_range_vf, config.clip_range_vf)
+    value_loss = jnp.mean((batch.returns - values) ** 2)
     mean_entropy = entropy(dist).mean()
     loss = policy_loss - config.ent_coef * mean_entropy + config.vf_coef * value_loss  # entropy_loss = -mean(entropy)
 
