@@ -9,6 +9,7 @@ from gymnasium.envs.classic_control.cartpole import CartPoleEnv
 
 EXPLODING = "ExplodingCartPole-v0"
 NAN_REWARD = "NaNRewardCartPole-v0"
+SEED_1_EXPLODING = "SeedOneExplodingCartPole-v0"
 FAIL_AFTER_STEPS = 300
 
 
@@ -34,6 +35,22 @@ class NaNRewardCartPole(CartPoleEnv):
         return obs, float("nan"), terminated, truncated, info
 
 
-for env_id, entry_point in ((EXPLODING, ExplodingCartPole), (NAN_REWARD, NaNRewardCartPole)):
+class SeedOneExplodingCartPole(ExplodingCartPole):
+    """ExplodingCartPole when reset with seed 1, CartPole otherwise: one bad member of a group."""
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self._explodes = seed == 1
+        return super().reset(seed=seed, options=options)
+
+    def step(self, action):
+        return super().step(action) if getattr(self, "_explodes", False) else CartPoleEnv.step(self, action)
+
+
+for env_id, entry_point in (
+    (EXPLODING, ExplodingCartPole),
+    (NAN_REWARD, NaNRewardCartPole),
+    (SEED_1_EXPLODING, SeedOneExplodingCartPole),
+):
     if env_id not in gym.registry:
         gym.register(id=env_id, entry_point=entry_point, max_episode_steps=500)

@@ -156,6 +156,31 @@ def test_bullet_speed_smoke() -> None:
     assert float(share.rstrip("%")) == pytest.approx(100 * float(physics) / float(ours), abs=1)
 
 
+@pytest.mark.slow
+def test_host_group_smoke(tmp_path: Path) -> None:
+    """host_group.py on 2 updates of 256 Hopper-v5 steps: three rows whose ratios are their rates'."""
+    out = tmp_path / "table.md"
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "host_group.py"), "--timesteps", "256", "--members", "2", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=_env(),
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    rows = {}
+    for line in out.read_text().splitlines():
+        if line.startswith(("| sb3 ", "| jax ")):
+            cells = [cell.strip() for cell in line.strip("|").split("|")]
+            rows[cells[0]] = [float(cell.replace(",", "")) for cell in cells[1:]]
+    assert set(rows) == {"sb3", "jax", "jax group of 2"}
+    for name, (members, wall, rate, versus_sb3, versus_jax, minutes) in rows.items():
+        assert members == (2 if "group" in name else 1) and wall > 0 and rate > 0
+        assert versus_sb3 == pytest.approx(rate / rows["sb3"][2], rel=0.02, abs=0.01)
+        assert versus_jax == pytest.approx(rate / rows["jax"][2], rel=0.02, abs=0.01)
+        assert minutes == pytest.approx(1e6 / (rate / members) / 60, rel=0.02)
+
+
 def _benchmark_module(name: str):
     """``benchmarks/<name>.py`` imported (the benchmarks import each other by their file names)."""
     sys.path.insert(0, str(BENCHMARKS))

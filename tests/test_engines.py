@@ -126,8 +126,8 @@ def test_kl_adaptive_below_its_band_grows_up_to_the_bound(tmp_path) -> None:
 
 @pytest.mark.filterwarnings("ignore:.*CartPole-v0 is out of date")
 def test_group_key_says_which_specs_share_one_program() -> None:
-    """jax specs that differ only in seed, schedule and clip_range share a key; a host-stepped jax
-    spec (its group would run members in turn) and an sb3 spec (no train_group) have none."""
+    """jax specs that differ only in seed, schedule and clip_range share a key, on a JAX env and on a
+    host-stepped one alike; an sb3 spec (no train_group) has none."""
     from clipdecay.engines import group_key
     from clipdecay.spec import load_suite
 
@@ -135,7 +135,8 @@ def test_group_key_says_which_specs_share_one_program() -> None:
     key = group_key(suite.spec("CartPole-v1", "constant", 0, engine="jax"))
     assert key is not None and key == group_key(suite.spec("CartPole-v1", "linear", 3, engine="jax"))
     assert group_key(suite.spec("CartPole-v1", "constant", 0, {"n_epochs": 3}, engine="jax")) != key
-    assert group_key(suite.spec("CartPole-v0", "constant", 0, engine="jax")) is None
+    host = group_key(suite.spec("CartPole-v0", "constant", 0, engine="jax"))
+    assert host not in (None, key) and host == group_key(suite.spec("CartPole-v0", "linear", 1, engine="jax"))
     assert group_key(suite.spec("CartPole-v1", "constant", 0)) is None  # sb3
 
 

@@ -130,6 +130,67 @@ def test_group_members_equal_single_runs(tmp_path) -> None:
         )
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("suite", "env_id", "overrides"),
+    [
+        # the paper's PyBullet settings: 16 envs, TimeFeatureWrapper, VecNormalize, gSDE resampled every 4 steps
+        ("paper", "HopperBulletEnv-v0", SMOKE["HopperBulletEnv-v0"]),
+        # CleanRL's recipe: one env, the value clip, cuts terminal; 2 evaluations of 2 episodes of up to 1,000 steps
+        ("mujoco", "Hopper-v5", {"n_steps": 256, "batch_size": 64, "n_epochs": 2, "total_timesteps": 1024,
+                                 "eval_freq": 512, "eval_episodes": 2}),
+    ],
+)
+def test_host_group_members_equal_single_runs_to_rounding(tmp_path, suite, env_id, overrides) -> None:
+    """A host-stepped group (one vmapped policy step and update for all members) gives each member the
+    run its single run gives, to float32 rounding: a batched call rounds differently from an
+    unbatched one (docs/jax_engine.md, "Is a run its spec?"), so episodes end at the same steps with
+    returns equal to 1e-5, and each update's numbers agree to 1e-3; another seed gives other runs."""
+    specs = [
+        load_suite(suite).spec(env_id, schedule, seed, overrides, engine="jax")
+        for schedule, seed in (("linear", 0), ("constant", 1), ("exponential", 0))
+    ]
+    rows = []
+    group_dirs = [tmp_path / "group" / f"{s.schedule}_{s.seed}" for s in specs]
+    train_group(specs, group_dirs, progress=rows.append)
+    n_updates = -(-specs[0].total_timesteps // (specs[0].n_steps * specs[0].n_envs))
+    assert [row["update"] for row in rows] == list(range(1, n_updates + 1)) and rows[-1]["members"] == 3
+    monitors = []
+    for spec, group_dir in zip(specs, group_dirs, strict=True):
+        single_dir = tmp_path / "single" / group_dir.name
+        train(spec, single_dir)
+        monitors.append(check_run_dir(group_dir, spec))
+        group, single = (rundir.read_monitor(d) for d in (group_dir, single_dir))
+        assert list(group["l"]) == list(single["l"]) and list(group["timestep"]) == list(single["timestep"])
+        np.testing.assert_allclose(group["r"], single["r"], rtol=1e-5)
+        group, single = (rundir.read_evaluations(d) for d in (group_dir, single_dir))
+        assert list(group["timestep"]) == list(single["timestep"]) and list(group["length"]) == list(single["length"])
+        np.testing.assert_allclose(group["return"], single["return"], rtol=1e-4)
+        group, single = (rundir.read_updates(d) for d in (group_dir, single_dir))
+        for column in ("timestep", "progress_remaining", "clip_range", "learning_rate"):
+            assert list(group[column]) == list(single[column]), column
+        losses = ["approx_kl", "entropy", "policy_loss", "value_loss", "explained_variance"]
+        np.testing.assert_allclose(group[losses].iloc[0], single[losses].iloc[0], rtol=1e-3)
+    assert not monitors[0]["r"].equals(monitors[1]["r"]), "two seeds gave the same episodes"
+
+
+@pytest.mark.slow
+def test_a_host_member_whose_env_raises_fails_alone(tmp_path) -> None:
+    """In a host-stepped group, the member whose simulator raises is failed with its error, and the
+    other members train to the end."""
+    import grid_envs
+
+    task = {"n_envs": 1, "n_steps": 128, "batch_size": 64, "n_epochs": 1, "total_timesteps": 512, "eval_freq": 0}
+    suite = load_suite("quick")
+    specs = [suite.spec(grid_envs.SEED_1_EXPLODING, "constant", seed, task, engine="jax") for seed in (0, 1, 2)]
+    dirs = [tmp_path / str(spec.seed) for spec in specs]
+    train_group(specs, dirs)
+    results = [rundir.read_result(d) for d in dirs]
+    assert [r["status"] for r in results] == ["done", "failed", "done"]
+    assert "simulator blew up" in results[1]["error"]
+    assert [r["total_timesteps"] for r in (results[0], results[2])] == [512, 512]
+
+
 # Pendulum-v0 with VecNormalize (the evaluations use the statistics of their step) and gSDE: 7 updates
 # of 2 x 64 steps, an evaluation every 40 vector steps, so some rollouts hold two of them
 CHUNKED = {

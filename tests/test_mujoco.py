@@ -21,7 +21,8 @@ def test_the_mujoco_suite_is_cleanrl_s_recipe() -> None:
         assert spec.learning_rate == LinearClip(3e-4) and spec.learning_rate(0.0) == 0.0  # anneal_lr, to 0
         assert (spec.gamma, spec.gae_lambda, spec.clip_range.initial, spec.clip_range_vf) == (0.99, 0.95, 0.2, 0.2)
         assert (spec.ent_coef, spec.max_grad_norm, spec.vf_coef) == (0.0, 0.5, 0.25)  # 0.5 x CleanRL's 0.5 * mse
-        assert (spec.net_arch_pi, spec.net_arch_vf, spec.activation, spec.ortho_init) == ([64, 64], [64, 64], "tanh", True)
+        assert (spec.net_arch_pi, spec.net_arch_vf) == ([64, 64], [64, 64])
+        assert spec.activation == "tanh" and spec.ortho_init
         assert spec.normalize_obs and spec.normalize_reward and not spec.bootstrap_timeouts
         assert spec.total_timesteps == 1_000_000
     assert suite.seeds == 10

@@ -93,7 +93,7 @@ class RunSpec(BaseModel):
     clip_range_vf: float | None = Field(
         default=None,
         gt=0,
-        description="clip the value prediction to within this of the rollout's (SB3's clip_range_vf); None: no clipping",
+        description="clip the value prediction to within this of the rollout's (SB3's clip_range_vf); None: none",
     )
     max_grad_norm: float = Field(default=0.5, gt=0)
     normalize_advantage: bool = True

@@ -241,15 +241,15 @@ def monitor_start(run_dir: Path) -> float:
 
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:.*CartPole-v0 is out of date")
-def test_host_stepped_jax_runs_train_side_by_side(tmp_path) -> None:
+def test_a_host_stepped_group_is_split_over_the_workers(tmp_path) -> None:
     suite = load_suite("quick")
     task = {**TINY, "n_envs": 8, "n_steps": 32, "batch_size": 256}  # the suite's defaults for an id it lacks
-    specs = [suite.spec("CartPole-v0", "constant", seed, task, engine="jax") for seed in (0, 1)]
+    specs = [suite.spec("CartPole-v0", "constant", seed, task, engine="jax") for seed in (0, 1, 2, 3)]
     jobs: list = []
     summary = runner.run_grid(specs, tmp_path, workers=2, quiet=True, on_start=jobs.extend)
     assert summary.exit_code == 0 and sorted(summary.done) == sorted(spec.run_dir(tmp_path) for spec in specs)
-    assert [job.specs for job in jobs] == [(spec,) for spec in specs]
-    a, b = (spec.run_dir(tmp_path) for spec in specs)
+    assert sorted((job.specs for job in jobs), key=lambda s: s[0].seed) == [tuple(specs[:2]), tuple(specs[2:])]
+    a, b = specs[0].run_dir(tmp_path), specs[2].run_dir(tmp_path)
     ended = {d: (d / rundir.RESULT_FILE).stat().st_mtime for d in (a, b)}
     # each env was made before the other run ended: in a group, b's env would be made after a's end
     assert monitor_start(a) < ended[b] and monitor_start(b) < ended[a]

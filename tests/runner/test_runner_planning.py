@@ -107,16 +107,16 @@ def test_a_one_task_jax_grid_is_planned_as_one_contiguous_part_per_worker(tmp_pa
 
 
 @pytest.mark.filterwarnings("ignore:.*CartPole-v0 is out of date")  # v0: a discrete env that is not JAX
-def test_host_stepped_jax_specs_are_one_job_each(tmp_path) -> None:
-    """A group on a host-stepped env would train its members one after another: each is a job, so
-    that the workers run them side by side; the grid's JAX-env specs are still one group."""
+def test_host_stepped_jax_specs_are_grouped_as_compiled_ones(tmp_path) -> None:
+    """A host-stepped task's seeds and schedules are one group (one process, vmapped policy steps and
+    updates), cut over the workers as a compiled task's are."""
     suite = load_suite("quick")
     schedules = ["constant", "linear"]
     host = [suite.spec("CartPole-v0", schedule, seed, TINY, engine="jax") for schedule in schedules for seed in (0, 1)]
     compiled = suite.expand(schedules=schedules, seeds=[0, 1], overrides=TINY, engine="jax")
     jobs, _ = runner.plan([*compiled, *host], tmp_path, workers=2)
-    assert [job.specs for job in jobs] == [(spec,) for spec in host] + [tuple(compiled)]
+    assert [job.specs for job in jobs] == [tuple(compiled), tuple(host)]
     line = runner.describe_plan(jobs, 2)
-    assert line == "plan: 8 runs to train as 5 jobs, 2 at a time; groups: CartPole-v1 (jax) 4"
+    assert line == "plan: 8 runs to train as 2 jobs, 2 at a time; groups: CartPole-v1 (jax) 4, CartPole-v0 (jax) 4"
     pinned = runner.describe_plan(jobs, 2, [{0, 1}, {3, 2}])
     assert pinned == line + "; workers pinned to cores 0,1 | 2,3"

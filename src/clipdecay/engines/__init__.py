@@ -8,9 +8,7 @@ libraries are heavy (torch, jax), and an engine whose extra is missing raises ``
 An engine may also be a ``GroupEngine``, with ``train_group(specs, run_dirs, progress=None)``: a group of
 specs that differ only in ``GROUP_VARYING_FIELDS`` (seed, schedule and its clip_range), trained as one
 program, one run directory per member. The runner uses it when the engine has it (``get_train_group``)
-and otherwise calls ``train`` once per spec. ``can_batch(spec) -> bool`` says whether a spec gains
-anything from a group (the jax engine's host-stepped envs, whose members would run one after another,
-do not): ``group_key`` then gives it a job of its own, so that workers run such specs side by side.
+and otherwise calls ``train`` once per spec.
 The protocols, and the rules every engine follows alike, are in ``engines/base.py``.
 """
 
@@ -72,10 +70,10 @@ def get_train_group(name: str) -> Callable[..., Any] | None:
 def group_key(spec: RunSpec) -> str | None:
     """Specs with equal keys may be trained as one ``train_group`` program; None: ``spec`` trains alone.
 
-    None when the engine is no ``GroupEngine`` or its ``can_batch(spec)`` is false. Otherwise the key
-    is every field but ``GROUP_VARYING_FIELDS``.
+    None when the engine is no ``GroupEngine``. Otherwise the key is every field but
+    ``GROUP_VARYING_FIELDS``.
     """
     loaded = engine(spec.engine)
-    if not isinstance(loaded, GroupEngine) or not loaded.can_batch(spec):
+    if not isinstance(loaded, GroupEngine):
         return None
     return json.dumps({k: v for k, v in spec.to_json().items() if k not in GROUP_VARYING_FIELDS}, sort_keys=True)

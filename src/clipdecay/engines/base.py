@@ -41,10 +41,6 @@ class Engine(Protocol):
 class GroupEngine(Engine, Protocol):
     """An engine that also trains a group of specs as one program."""
 
-    def can_batch(self, spec: RunSpec) -> bool:
-        """Whether ``spec`` gains from being trained in one program with others."""
-        ...
-
     def train_group(
         self, specs: Sequence[RunSpec], run_dirs: Sequence[Path], progress: ProgressFn | None = None
     ) -> None:

@@ -8,8 +8,7 @@
    failed and incomplete ones are redone from scratch. The pending runs become *jobs* (``jobs``):
    one spec each, or, for an engine with ``train_group`` (the JAX engine), one job per group of
    specs with the same ``engines.group_key`` (equal but for seed, schedule and clip_range), trained
-   as one program; a spec its engine cannot batch (``can_batch``: the jax engine's host-stepped
-   envs) is a job of its own. Groups are cut into contiguous parts where they reach past a worker's
+   as one program. Groups are cut into contiguous parts where they reach past a worker's
    share of the grid's env steps (``part_sizes``), so that no worker is left idle while another
    trains a long group.
 2. **Execute.** ``local``: one fresh worker process per job (forked from a fork server that has

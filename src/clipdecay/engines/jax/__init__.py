@@ -8,6 +8,6 @@ from clipdecay.engines import compile_cache
 
 compile_cache.quiet_loader_log()  # before JAX is imported (engines/compile_cache.py)
 
-from clipdecay.engines.jax.driver import can_batch, check_spec, train, train_group  # noqa: E402
+from clipdecay.engines.jax.driver import check_spec, train, train_group  # noqa: E402
 
-__all__ = ["can_batch", "check_spec", "train", "train_group"]
+__all__ = ["check_spec", "train", "train_group"]

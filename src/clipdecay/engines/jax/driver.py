@@ -4,9 +4,8 @@
   updates (rollout, evaluations, GAE, every epoch) are one compiled call, ``ppo.Program.chunk``; a
   group of runs that differ only in seed and clip schedule is one ``jit(vmap(chunk))`` over its
   members. K (``default_updates_per_call``) keeps one call near a second or two.
-* Any other Gymnasium id (PyBullet, MuJoCo): ``host.py`` steps the SB3 vector env on the host with a
-  jitted policy step and the same jitted update; a group runs its members one after another, so
-  ``can_batch`` is false for them and the runner gives each such spec a job of its own.
+* Any other Gymnasium id (PyBullet, MuJoCo): ``host.py`` steps each member's SB3 vector env on the
+  host, with one vmapped policy step per env step and one vmapped update for the whole group.
 
 A thin Python loop calls the compiled chunk, copies its stacked outputs to the host once per call and
 writes each update's rows, episodes and evaluations in order (docs/jax_engine.md: why not one jitted
@@ -118,15 +117,6 @@ def check_group(specs: Sequence[RunSpec]) -> None:
         check_spec(spec)
 
 
-def can_batch(spec: RunSpec) -> bool:
-    """Whether ``train_group`` trains ``spec`` in one program with the group's other members: a JAX env.
-
-    A host-stepped spec (any other Gymnasium id) is trained by ``_train`` one member after another,
-    so a group gains nothing from it; ``engines.group_key`` reads this to give it a job of its own.
-    """
-    return is_jax_env(spec.env_id)
-
-
 # --- the public entry points --------------------------------------------------------------------
 
 
@@ -178,8 +168,8 @@ def train_group(
     Each member gets its complete run directory (its own spec.json and result.json). A member whose
     parameters or returns stop being finite is failed; the others go on and are done. An exception that
     stops the whole group writes failed results for the members without one and is raised again.
-    Host-stepped envs (not JAX, ``can_batch`` false) run their members one after another: the runner
-    never forms such a group (each spec is its own job), but a Python caller may pass one.
+    Host-stepped envs (not JAX) step each member's env in turn and compute every member's policy
+    step and update in one vmapped call (``host.py``).
 
     :param specs: the members (``ValueError`` naming the field when they differ in anything else).
     :param run_dirs: one run directory per member, in the same order.
@@ -229,8 +219,7 @@ def _train(
     ]
     try:
         if host:
-            for member_files in files:  # one after another (docs/jax_engine.md)
-                train_host(member_files, on_update)
+            train_host(files, on_update)
         else:
             _train_compiled(specs, files, on_update, updates_per_call)
     except Exception as err:  # a KeyboardInterrupt leaves the runs incomplete, to be redone
