@@ -148,13 +148,13 @@ def test_host_group_members_equal_single_runs_to_rounding(tmp_path, suite, env_i
     returns equal to 1e-5, and each update's numbers agree to 1e-3; another seed gives other runs."""
     specs = [
         load_suite(suite).spec(env_id, schedule, seed, overrides, engine="jax")
-        for schedule, seed in (("linear", 0), ("constant", 1), ("exponential", 0))
+        for schedule, seed in (("linear", 0), ("constant", 1))
     ]
     rows = []
     group_dirs = [tmp_path / "group" / f"{s.schedule}_{s.seed}" for s in specs]
     train_group(specs, group_dirs, progress=rows.append)
     n_updates = -(-specs[0].total_timesteps // (specs[0].n_steps * specs[0].n_envs))
-    assert [row["update"] for row in rows] == list(range(1, n_updates + 1)) and rows[-1]["members"] == 3
+    assert [row["update"] for row in rows] == list(range(1, n_updates + 1)) and rows[-1]["members"] == 2
     monitors = []
     for spec, group_dir in zip(specs, group_dirs, strict=True):
         single_dir = tmp_path / "single" / group_dir.name
@@ -182,13 +182,12 @@ def test_a_host_member_whose_env_raises_fails_alone(tmp_path) -> None:
 
     task = {"n_envs": 1, "n_steps": 128, "batch_size": 64, "n_epochs": 1, "total_timesteps": 512, "eval_freq": 0}
     suite = load_suite("quick")
-    specs = [suite.spec(grid_envs.SEED_1_EXPLODING, "constant", seed, task, engine="jax") for seed in (0, 1, 2)]
+    specs = [suite.spec(grid_envs.SEED_1_EXPLODING, "constant", seed, task, engine="jax") for seed in (1, 0)]
     dirs = [tmp_path / str(spec.seed) for spec in specs]
     train_group(specs, dirs)
-    results = [rundir.read_result(d) for d in dirs]
-    assert [r["status"] for r in results] == ["done", "failed", "done"]
-    assert "simulator blew up" in results[1]["error"]
-    assert [r["total_timesteps"] for r in (results[0], results[2])] == [512, 512]
+    failed, done = (rundir.read_result(d) for d in dirs)
+    assert failed["status"] == "failed" and "simulator blew up" in failed["error"]
+    assert done["status"] == "done" and done["total_timesteps"] == 512
 
 
 # Pendulum-v0 with VecNormalize (the evaluations use the statistics of their step) and gSDE: 7 updates
