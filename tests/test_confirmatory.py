@@ -23,6 +23,7 @@ from clipdecay.analysis.confirmatory import (
     confirmatory_table,
     confirmatory_tables,
     failure_rates,
+    other_readings_table,
     power_table,
     stability_sizes,
     stability_table,
@@ -191,6 +192,26 @@ def test_an_untested_hypothesis_has_no_stability_estimate(tmp_path: Path) -> Non
     assert table[table["id"] == "B4"]["estimate"].isna().all()
 
 
+def test_other_readings_are_differences_of_means_without_verdicts(tmp_path: Path) -> None:
+    prereg = read_preregistration(write_prereg(tmp_path, WELCH))
+    lin, con = [5.0, 1.0, 2.0, 9.0, 8.0], [1.0, 2.0, 0.0, 3.0, 1.0]
+    runs = runs_table({("s", "E", "lin"): lin, ("s", "E", "con"): con})
+    runs["eval_mean"] = runs["mean_all"] * 2
+    runs.loc[runs["schedule"] == "con", "curve_mean"] = [1.0, float("nan"), float("nan"), float("nan"), 2.0]
+    table = other_readings_table(prereg, runs).set_index("reading")
+    assert sorted(table.index) == ["curve_mean", "eval_mean"]  # eval_last: not in the runs
+    doubled = welch_test([2 * v for v in lin], [2 * v for v in con], "greater")
+    assert table.loc["eval_mean", ["estimate", "ci_low", "ci_high"]].tolist() == pytest.approx(
+        [doubled.estimate, doubled.ci_low, doubled.ci_high]
+    )
+    assert table.loc["eval_mean", "estimate"] == pytest.approx(2 * (5.0 - 1.4))
+    assert table.loc["eval_mean", "tested_reading"] == "mean_all" and table.loc["eval_mean", "reason"] == ""
+    assert "p" not in table.columns and "verdict" not in table.columns
+    # curve_mean: lin has none, con two: no estimate, and the reason
+    assert pd.isna(table.loc["curve_mean", "estimate"])
+    assert "0 run(s) of s/jax/E/lin with curve_mean" in table.loc["curve_mean", "reason"]
+
+
 # --- The whole family ------------------------------------------------------------------------------
 
 
@@ -228,7 +249,7 @@ def test_the_tables_of_the_family_round_to_their_digits(standin: tuple[pd.DataFr
     runs, exploratory = standin
     prereg = read_preregistration(PREREGISTRATION)
     tables = confirmatory_tables(prereg, runs, exploratory)
-    assert list(tables) == ["confirmatory", "claims", "power", "stability", "failure_rates"]
+    assert list(tables) == ["confirmatory", "claims", "power", "stability", "failure_rates", "other_readings"]
     assert all(not frame.empty for frame in tables.values())
     written = rounded_numbers(tables["confirmatory"], P_COLUMNS)
     assert len(written) == 30

@@ -129,6 +129,10 @@ def test_the_section_opens_the_report_before_the_exploratory_ones(report: tuple[
     )
     assert "| A2 |" in section and "| 22 |" in section  # a one-sample row shows its value as versus
     assert "\n## Power" not in markdown and "### Power (from the exploratory draw of results)" in section
+    assert "### Other readings (exploratory, no verdicts)" in section
+    other = pd.read_csv(out / "other_readings.csv")
+    assert set(other["id"]) == {"A1", "A3"} and "p" not in other.columns  # the two-arm hypotheses only
+    assert set(other["reading"]) <= {"curve_mean", "eval_mean", "eval_last"} and "curve_mean" in set(other["reading"])
     assert "](figures/confirmatory_stability.png)" in section
     html = (out / "report.html").read_text()
     assert html.index('<h2 id="confirmatory-pre-registered">') < html.index("Summary: the paper's claims (exploratory)")

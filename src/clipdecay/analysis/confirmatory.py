@@ -12,11 +12,14 @@ correction, the power ``power``'s:
 * ``power_table``: from the exploratory runs, the smallest effect the round detects and the seeds the
   exploratory effect would need;
 * ``stability_table``: the estimate on the first n fresh seeds (``figures.stability_figure`` draws it);
-* ``confirmatory_tables``: all five.
+* ``other_readings_table``: the prereg's other readings of each two-arm hypothesis, as differences
+  of means with their Welch intervals: exploratory, never a verdict;
+* ``confirmatory_tables``: all six.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -48,6 +51,8 @@ MIN_RUNS_PER_ARM = 2
 # The exploratory draw the power analysis reads: seeds 0-9 of the exploratory root (the prereg's "Power").
 EXPLORATORY_SEEDS = (0, 9)
 STABILITY_SIZES = (5, 10, 20, 40)
+# The prereg's "Readings": reported beside the confirmatory table as exploratory, never deciding a verdict.
+OTHER_READINGS = ("curve_mean", "eval_mean", "eval_last")
 MIN_STABILITY_SIZE = 3
 RUN_COLUMNS = ("suite", "engine", "env_id", "schedule", "seed")
 P_COLUMNS = ("p", "p_holm", "alpha_strict")  # p-values and levels: written with 3 significant digits, others 4
@@ -493,11 +498,40 @@ def stability_table(
     return table
 
 
+def other_readings_table(prereg: Preregistration, runs: pd.DataFrame) -> pd.DataFrame:
+    """For each hypothesis with two arms and each of ``OTHER_READINGS`` that ``runs`` has: the difference
+    of the arms' mean readings on the hypothesis's seed range, with its two-sided 95% Welch interval.
+    Exploratory, as the prereg's "Readings" says: no p-value and no verdict. The estimate is nan where
+    an arm has fewer than 2 runs with the reading, and ``reason`` says which.
+
+    :param prereg: the pre-registration.
+    :param runs: the confirmatory runs, one row per run.
+    """
+    cells = _cells(runs, prereg)
+    rows = []
+    for hypothesis in prereg.hypotheses:
+        if hypothesis.versus is None:
+            continue
+        for reading in (r for r in OTHER_READINGS if r in runs.columns):
+            other = dataclasses.replace(hypothesis, reading=reading, test="welch")
+            numbers = _tested_row(other, cells, prereg.engine, (other.first_seed, other.last_seed))
+            rows.append(
+                {
+                    **{k: v for k, v in _describe(hypothesis).items() if k not in ("value", "threshold")},
+                    "tested_reading": hypothesis.reading,
+                    "reading": reading,
+                    **{k: numbers[k] for k in ("n_schedule", "n_versus", "schedule_mean", "versus_mean")},
+                    **{k: numbers[k] for k in ("estimate", "ci_low", "ci_high", "reason")},
+                }
+            )
+    return pd.DataFrame(rows)
+
+
 def confirmatory_tables(
     prereg: Preregistration, runs: pd.DataFrame, exploratory_runs: pd.DataFrame
 ) -> dict[str, pd.DataFrame]:
     """Every confirmatory table, by the name of its CSV file: ``confirmatory``, ``claims``, ``power``,
-    ``stability``, ``failure_rates``.
+    ``stability``, ``failure_rates``, ``other_readings``.
 
     :param prereg: the pre-registration.
     :param runs: the confirmatory runs, one row per run.
@@ -510,4 +544,5 @@ def confirmatory_tables(
         "power": power_table(prereg, exploratory_runs),
         "stability": stability_table(prereg, runs, exploratory_runs),
         "failure_rates": failure_rates(prereg, runs),
+        "other_readings": other_readings_table(prereg, runs),
     }

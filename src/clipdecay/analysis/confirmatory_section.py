@@ -4,8 +4,8 @@
   runs under the pre-registration's ``runs`` root, the power from those under its ``exploratory`` root.
 * ``write_confirmatory_figure``: the stability figure into ``figures/``.
 * ``confirmatory_blocks``: the section that opens the report, labelled with the runs per arm so far.
-* ``confirmatory_csv_tables``: ``confirmatory.csv``, ``claims.csv``, ``power.csv``, ``stability.csv``
-  and ``failure_rates.csv``, numbers to 4 significant digits (p-values and levels to 3).
+* ``confirmatory_csv_tables``: ``confirmatory.csv``, ``claims.csv``, ``power.csv``, ``stability.csv``,
+  ``failure_rates.csv`` and ``other_readings.csv``, numbers to 4 significant digits (p-values and levels to 3).
 """
 
 from __future__ import annotations
@@ -43,6 +43,21 @@ HYPOTHESIS_COLUMNS = (
     "p",
     "p_holm",
     "verdict",
+    "reason",
+)
+OTHER_READING_COLUMNS = (
+    "id",
+    "env",
+    "suite",
+    "schedule",
+    "versus",
+    "tested_reading",
+    "reading",
+    "n_schedule",
+    "n_versus",
+    "estimate",
+    "ci_low",
+    "ci_high",
     "reason",
 )
 
@@ -123,7 +138,7 @@ def _shown(frame: pd.DataFrame) -> Table:
 
 def confirmatory_blocks(analysis: ConfirmatoryAnalysis) -> list[Block]:
     """The confirmatory section: the hypotheses with their tests and verdicts, the claims, the power,
-    the failure rates and the stability figure, each with the rule that reads it.
+    the failure rates, the other readings and the stability figure, each with the rule that reads it.
 
     :param analysis: the confirmatory round, figure written (``write_confirmatory_figure``).
     """
@@ -166,6 +181,18 @@ def confirmatory_blocks(analysis: ConfirmatoryAnalysis) -> list[Block]:
     ]
     if not tables["failure_rates"].empty:
         blocks += [Heading("Failure rates (description, not tests)", 3), _shown(tables["failure_rates"])]
+    if not tables["other_readings"].empty:
+        other = tables["other_readings"]
+        blocks += [
+            Heading("Other readings (exploratory, no verdicts)", 3),
+            Paragraph(
+                "The two-arm hypotheses read on the pre-registration's other readings: schedule minus versus, "
+                "the difference of means with its two-sided 95% Welch interval, on the same seeds. They decide "
+                "nothing; a reader sees whether the tested reading stands alone.",
+                note=True,
+            ),
+            _shown(other[[c for c in OTHER_READING_COLUMNS if c in other.columns]]),
+        ]
     blocks += [
         Heading("Verdict stability", 3),
         Figure(

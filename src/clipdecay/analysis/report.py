@@ -9,7 +9,8 @@ computes every table (``build``), and writes (``render``):
 * ``csv``:  ``table1.csv``, ``verdicts.csv``, ``aggregates.csv``, ``normalization_bounds.csv``,
   ``runs.csv``, ``excluded.csv``, ``versus_constant.csv``; with several groups ``differences.csv``; with ``authors``
   ``authors_percentiles.csv``; with ``reference`` ``reference_check.csv``; with ``preregistered``
-  ``confirmatory.csv``, ``claims.csv``, ``power.csv``, ``stability.csv``, ``failure_rates.csv``
+  ``confirmatory.csv``, ``claims.csv``, ``power.csv``, ``stability.csv``, ``failure_rates.csv``,
+  ``other_readings.csv``
 * ``tex``:  ``table1.tex`` (one LaTeX table per group)
 
 Markdown and HTML are rendered from one document (``build.document``: headings, paragraphs, tables,
