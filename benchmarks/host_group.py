@@ -15,7 +15,9 @@ a fresh spawned process pinned to the first core, compiling included:
   ``torch_threads: 1``). CleanRL pins gymnasium 0.29.1, which has no v5 tasks: it runs the ``-v4`` of
   ``--env``. It has no periodic evaluation, and trains ``total // 2048`` rollouts.
 
-steps/s = members x env steps / wall seconds. Every ratio is taken within a round (``--rounds``), and
+steps/s = members x env steps / wall seconds. Our rows' clocks hold the engine's import (jax's, for
+the jax rows; torch is imported before), the compiling and the whole training with its evaluations;
+CleanRL's clock is its whole process, imports included. Every ratio is taken within a round (``--rounds``), and
 the table gives the median over rounds with the range. "1M-step run" is 1,000,000 / (steps/s of one
 member), in minutes: an extrapolation of the measured rate, whose wall includes compiling and set-up
 (a 1M-step run pays them once, so the figure errs on the slow side).
