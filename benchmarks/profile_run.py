@@ -1,11 +1,12 @@
 """Where a jax run's wall goes beyond its compile: cProfile of ``train()`` (or, with a member count,
-``train_group()`` of the runner's group: schedules x seeds, schedule-major) on the paper suite's spec,
+``train_group()`` of the runner's group: schedules x seeds, schedule-major) on a suite's spec (``--suite``),
 evaluation off, sorted by cumulative time (docs/performance.md, "The jax engine's speed"). Like
 ``engine_speed.py``, the process's first torch optimizer is made before the clock.
 
     .venv/bin/python benchmarks/profile_run.py CartPole-v1 100000 > benchmarks/measured/profile-cartpole.txt
     taskset -c 0 .venv/bin/python benchmarks/profile_run.py CartPole-v1 100000 30   # a group of 30, one core
     taskset -c 0 .venv/bin/python benchmarks/profile_run.py Acrobot-v1 98304 1 warm  # after one unprofiled run
+    taskset -c 0 .venv/bin/python benchmarks/profile_run.py Hopper-v5 10240 10 warm --suite mujoco  # a host group
 
 ``warm`` profiles a second run in the same process, after a first that is not profiled: the second
 finds its programs in JAX's in-memory cache, so its wall is what a run costs beyond compiling and the
@@ -28,10 +29,11 @@ import roofline  # noqa: E402  (group_specs: the runner's group, as the ceiling 
 from clipdecay.engines.jax import train, train_group  # noqa: E402
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-parser.add_argument("env_id", nargs="?", default="CartPole-v1", help="a JAX task of the paper suite")
+parser.add_argument("env_id", nargs="?", default="CartPole-v1", help="a task of the suite")
 parser.add_argument("steps", nargs="?", type=int, default=100000, help="env steps per member")
 parser.add_argument("members", nargs="?", type=int, default=1, help="1: train(); more: train_group()")
 parser.add_argument("warm", nargs="?", choices=["warm"], help="profile the process's second run")
+parser.add_argument("--suite", default="paper", help="the suite whose spec is profiled (default: paper)")
 args = parser.parse_args()
 if args.steps < 1 or args.members < 1:
     parser.error("steps and members must be at least 1")
@@ -44,7 +46,7 @@ def on_duration(event: str, duration: float, **_: object) -> None:
 
 
 jax.monitoring.register_event_duration_secs_listener(on_duration)
-specs = roofline.group_specs(args.env_id, args.members, {"total_timesteps": args.steps})
+specs = roofline.group_specs(args.env_id, args.members, {"total_timesteps": args.steps}, args.suite)
 engine_speed.prepare_process(None)  # the process's first torch optimizer, before the clock
 with tempfile.TemporaryDirectory() as out:
 
