@@ -6,8 +6,8 @@ evaluation off):
 * sb3: one ``clipdecay.engines.sb3.train`` run (one torch thread, the spec's ``torch_threads``);
 * jax: one ``clipdecay.engines.jax.train`` run;
 * jax group (JAX environments only): one ``train_group`` of 3 schedules x ``--group-seeds`` seeds; its
-  rate is the aggregate, members x steps / seconds. (A host-stepped task's group runs its members one
-  after another, so its rate would be the single run's: not measured.)
+  rate is the aggregate, members x steps / seconds. (A host-stepped task's group is measured by
+  ``benchmarks/host_group.py``.)
 
 Every row is also set against its ceiling (``benchmarks/roofline.py``, which owns that measurement:
 ``roofline.measure_ceiling`` runs here in its own fresh process, once for a single run and once for
@@ -248,7 +248,7 @@ def measure_task(env_id: str, suite: Any, steps: int, args: argparse.Namespace, 
     overrides = {"total_timesteps": steps, "eval_freq": 0}
     spec = suite.spec(env_id, "constant", 0, overrides)
     jax_spec = suite.spec(env_id, "constant", 0, overrides, engine="jax")
-    # a host-stepped task's group would run its members one after another: not measured
+    # a host-stepped task's group: benchmarks/host_group.py
     with_group = is_jax_env(env_id) and args.group_seeds > 0
     group = roofline.group_specs(env_id, len(suite.schedules) * args.group_seeds, overrides) if with_group else []
     members = {"jax": [jax_spec], **({f"jax group of {len(group)}": group} if group else {})}
