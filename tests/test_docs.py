@@ -74,7 +74,8 @@ def _copy_of_the_documents(tmp_path: Path) -> Path:
         target = tmp_path / path.relative_to(ROOT)
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(path, target)
-    for csv in [*(ROOT / "results" / "report").glob("*.csv"), *(ROOT / "checks").glob("*/report/*.csv")]:
+    checks = [*(ROOT / "checks").glob("*/report/*.csv"), *(ROOT / "checks").glob("*/*.csv")]
+    for csv in [*(ROOT / "results" / "report").glob("*.csv"), *checks]:
         target = tmp_path / csv.relative_to(ROOT)
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(csv, target)
