@@ -28,11 +28,8 @@ member), in minutes: an extrapolation of the measured rate, whose wall includes 
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import datetime
-import multiprocessing
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -40,16 +37,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import roofline  # noqa: E402  (benchmarks/roofline.py: describe_machine, pin_cores)
-
-
-def prepare_process() -> None:
-    """Pin to the first core, and pay the process's one-time torch optimizer import outside the clock
-    (``engine_speed.prepare_process`` says why)."""
-    roofline.pin_cores(1)
-    import torch
-
-    torch.optim.Adam([torch.zeros(1, requires_grad=True)])
+import engine_speed  # noqa: E402  (measure: a fresh pinned process with the same clock rules; spread)
+import roofline  # noqa: E402  (benchmarks/roofline.py: describe_machine)
 
 
 def time_run(engine: str, env_id: str, timesteps: int, members: int) -> dict[str, float]:
@@ -88,18 +77,6 @@ def time_cleanrl(python: str, script: str, env_id: str, timesteps: int) -> dict[
     return {"wall": wall, "steps": timesteps // 2048 * 2048, "members": 1}
 
 
-def measure(*args: object) -> dict[str, float]:
-    """``time_run(*args)`` alone in a fresh spawned process pinned to one core."""
-    context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(1, mp_context=context, initializer=prepare_process) as pool:
-        return pool.submit(time_run, *args).result()
-
-
-def spread(values: list[float], digits: str) -> str:
-    median = format(statistics.median(values), digits)
-    return median if len(values) == 1 else f"{median} ({min(values):{digits}}-{max(values):{digits}})"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="Hopper-v5")
@@ -120,7 +97,7 @@ def main() -> None:
             if engine == "cleanrl":
                 results[name].append(time_cleanrl(*args.cleanrl, args.env, args.timesteps))
             else:
-                results[name].append(measure(engine, args.env, args.timesteps, members))
+                results[name].append(engine_speed.measure(1, time_run, engine, args.env, args.timesteps, members))
             rate = results[name][-1]["steps"] / results[name][-1]["wall"]
             print(f"round {round_index + 1}: {name}: {rate:,.0f} steps/s", flush=True)
 
@@ -149,9 +126,11 @@ def main() -> None:
         versus_jax = [a / b for a, b in zip(by_round, rates("jax"), strict=True)]
         minutes = [1_000_000 / (rate / members) / 60 for rate in by_round]
         walls = [r["wall"] for r in results[name]]
+        cells = [(walls, ".0f"), (by_round, ",.0f"), (versus_sb3, ".2f"), (versus_jax, ".2f"), (minutes, ".1f")]
         lines.append(
-            f"| {name} | {members} | {spread(walls, '.0f')} | {spread(by_round, ',.0f')} | {spread(versus_sb3, '.2f')} "
-            f"| {spread(versus_jax, '.2f')} | {spread(minutes, '.1f')} |"
+            "| "
+            + " | ".join([name, str(members), *(engine_speed.spread(values, digits) for values, digits in cells)])
+            + " |"
         )
     table = "\n".join(lines) + "\n"
     print(table)

@@ -154,6 +154,13 @@ def train_host(files: Sequence[RunFiles], on_update: Callable[..., None] | None)
         obs[m] = env.reset()
     episode_starts = np.ones((n_members, n_envs), bool)
     alive = list(range(n_members))
+
+    def fail(m: int, err: BaseException) -> None:
+        """Member ``m`` is failed with ``err``: no more steps of its env, no more writes of its files."""
+        alive.remove(m)
+        envs[m].close()
+        files[m].failed(err)
+
     num_timesteps = 0
     calls = 0
     started = time.time()
@@ -181,9 +188,7 @@ def train_host(files: Sequence[RunFiles], on_update: Callable[..., None] | None)
                 try:
                     stepped.append((m, *envs[m].step(env_action[m])))
                 except Exception as err:  # this member's simulator failed; the others go on
-                    alive.remove(m)
-                    envs[m].close()
-                    files[m].failed(err)
+                    fail(m, err)
             if not alive:
                 break
             for m, _, _, _, infos in stepped:
@@ -233,9 +238,7 @@ def train_host(files: Sequence[RunFiles], on_update: Callable[..., None] | None)
         rows = [files[m].update(index + 1, num_timesteps, _member(info, m), fps) for m in alive]
         for m in list(alive):
             if not params_finite[m]:
-                alive.remove(m)
-                envs[m].close()
-                files[m].failed(FloatingPointError(f"parameters are not finite after update {index + 1}"))
+                fail(m, FloatingPointError(f"parameters are not finite after update {index + 1}"))
         if not alive:
             break
         if on_update is not None:
