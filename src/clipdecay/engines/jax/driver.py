@@ -214,7 +214,7 @@ def _train(
     versions = library_versions()
     host = not is_jax_env(specs[0].env_id)
     files = [
-        RunFiles(spec, run_dir, versions, write_monitor=not host, tensorboard_log=tensorboard_log)
+        RunFiles(spec, run_dir, versions, tensorboard_log=tensorboard_log)
         for spec, run_dir in zip(specs, run_dirs, strict=True)
     ]
     try:

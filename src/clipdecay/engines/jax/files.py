@@ -36,7 +36,6 @@ class RunFiles:
     :param spec: the run.
     :param run_dir: its directory (``rundir.start``: created if missing, a stale ``result.json`` removed).
     :param versions: library versions for ``spec.json``.
-    :param write_monitor: False when something else writes ``monitor.csv`` (the host path's VecMonitor).
     :param tensorboard_log: also write SB3's TensorBoard scalars under this directory (see above).
     """
 
@@ -45,13 +44,10 @@ class RunFiles:
         spec: RunSpec,
         run_dir: Path,
         versions: Mapping[str, str],
-        write_monitor: bool = True,
         tensorboard_log: str | Path | None = None,
     ):
         self.spec = spec
-        self.writer = rundir.start(
-            run_dir, spec.to_json(), versions, monitor=write_monitor, evaluations=spec.eval_freq > 0
-        )
+        self.writer = rundir.start(run_dir, spec.to_json(), versions, monitor=True, evaluations=spec.eval_freq > 0)
         self.run_dir = self.writer.run_dir
         self.error: BaseException | None = None  # why the run failed, once it has
         # SB3's ep_info_buffer: (raw return, length) of the last 100 finished episodes
@@ -84,10 +80,6 @@ class RunFiles:
         ):
             self._last_episodes.append((ret, length))
             self.writer.write_episode(ret, length, timestep, env)
-
-    def episodes_seen(self, episodes: Sequence[tuple[float, int]]) -> None:
-        """Episodes (return, length) written by someone else (VecMonitor), kept as ep_info_buffer keeps them."""
-        self._last_episodes.extend((float(ret), int(length)) for ret, length in episodes)
 
     def update(self, update: int, timestep: int, info: UpdateInfo, fps: int) -> dict[str, Any]:
         """Update number ``update``, done after ``timestep`` env steps: its ``updates.csv`` row (returned)

@@ -1,10 +1,10 @@
 """The host-stepped path: PPO of ``ppo.py`` on environments that are not JAX (PyBullet, MuJoCo, ...).
 
 One process trains a group of M members (seeds and schedules of one task; M = 1 for a single run).
-Each member has the sb3 engine's own vector env, ``clipdecay.engines.vec_env.make_vec_env`` (DummyVecEnv,
-TimeFeatureWrapper, VecMonitor writing its ``monitor.csv``, VecNormalize, TimeoutsAsTerminal), stepped
-here in Python exactly as SB3's ``collect_rollouts`` steps it. What runs in JAX is compiled once for
-the group, ``vmap``ped over its members:
+Each member has its own Gymnasium envs, stepped here in Python as SB3's ``collect_rollouts`` steps its
+vector env; ``host_envs.HostEnvs`` does the wrappers' work of ``vec_env.make_vec_env`` (DummyVecEnv,
+EpisodeStamp, VecMonitor, VecNormalize, TimeoutsAsTerminal) for all members at once, in their
+arithmetic. What runs in JAX is compiled once for the group, ``vmap``ped over its members:
 
 * the policy step ``act``: one call per env step for all members (its key is ``fold_in(rollout key,
   step)`` inside the call), then one device-to-host copy. A compiled call costs a fixed dispatch of
@@ -14,9 +14,10 @@ the group, ``vmap``ped over its members:
 * the value of time-limit-cut observations, and the deterministic action of the evaluations.
 
 Members are initialised one by one (``driver._compiled`` says why: a vmapped QR can deadlock).
-Evaluation is rl-zoo3's EvalCallback: a separate one-env stack per member whose VecNormalize gets
-the member's training statistics before each evaluation (``sync_envs_normalization``), deterministic
-actions; the members evaluate together, each until its own episodes are done.
+Evaluation is rl-zoo3's EvalCallback: a separate one-env stack per member with the member's training
+statistics copied in before each evaluation (``sync_envs_normalization``), deterministic actions; the
+members evaluate together, each until its own episodes are done. Each member's run directory is what
+a single run writes: ``monitor.csv`` from the stack's monitor, ``vecnormalize.pkl`` from its statistics.
 
 A member whose parameters stop being finite, or whose env raises, is failed; the others go on. Its
 env is no longer stepped, and its files are no longer written.
@@ -32,15 +33,13 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 
-from clipdecay import rundir
 from clipdecay.engines.base import eval_every
 from clipdecay.engines.jax import ppo
 from clipdecay.engines.jax.adapters import member_of, spaces_config
 from clipdecay.engines.jax.files import RunFiles
-from clipdecay.engines.jax.sb3_model import save_policy
-from clipdecay.engines.vec_env import make_vec_env
+from clipdecay.engines.jax.host_envs import HostEnvs
+from clipdecay.engines.jax.sb3_model import save_compiled_policy
 
 
 def _stack(trees: Sequence[Any]) -> Any:
@@ -52,33 +51,32 @@ def _member(tree: Any, m: int) -> Any:
 
 
 def evaluate(
-    eval_envs: Sequence[VecEnv],
-    predict: Callable[[Any, np.ndarray], Any],
-    params: Any,
-    episodes: int,
-    members: Sequence[int],
-    observation_size: int,
-) -> dict[int, tuple[list[float], list[int]]]:
-    """SB3's ``evaluate_policy`` for each of ``members``, on its one-env stack: reset, then deterministic
-    steps until ``episodes`` episodes are done; returns and lengths from the VecMonitor's
-    ``info["episode"]`` (raw rewards). One vmapped ``predict`` per step for all members; a member
-    that has its episodes is no longer stepped."""
-    obs = np.zeros((len(eval_envs), 1, observation_size), np.float32)
-    for m in members:
-        obs[m] = eval_envs[m].reset()
+    eval_envs: HostEnvs, predict: Callable[[Any, np.ndarray], Any], params: Any, episodes: int, members: Sequence[int]
+) -> tuple[dict[int, tuple[list[float], list[int]]], dict[int, BaseException]]:
+    """SB3's ``evaluate_policy`` for each of ``members`` on its one-env stack: reset, then deterministic
+    steps until ``episodes`` episodes are done; returns and lengths as the monitor counts them (raw
+    rewards). One vmapped ``predict`` per step for all members; a member that has its episodes is no
+    longer stepped. Also returns the members whose env raised."""
+    obs = eval_envs.reset(members)
     results: dict[int, tuple[list[float], list[int]]] = {m: ([], []) for m in members}
+    failed: dict[int, BaseException] = {}
     pending = list(members)
     while pending:
-        actions = np.asarray(predict(params, obs))
+        step = eval_envs.step(np.asarray(predict(params, obs)), pending)
+        failed.update(step.failed)
         for m in list(pending):
-            obs[m], _, dones, infos = eval_envs[m].step(actions[m])
-            if dones[0]:
-                returns, lengths = results[m]
-                returns.append(float(infos[0]["episode"]["r"]))
-                lengths.append(int(infos[0]["episode"]["l"]))
-                if len(returns) == episodes:
-                    pending.remove(m)
-    return results
+            if m in step.failed:
+                pending.remove(m)
+                continue
+            obs[m] = step.obs[m]
+            returns, lengths = results[m]
+            for ret, length, _, _ in step.episodes[m]:
+                if len(returns) < episodes:
+                    returns.append(ret)
+                    lengths.append(length)
+            if len(returns) == episodes:
+                pending.remove(m)
+    return results, failed
 
 
 def _compiled(config: ppo.Config, learner: ppo.Learner, members: ppo.Member, n_members: int) -> tuple[Any, ...]:
@@ -127,12 +125,12 @@ def _compiled(config: ppo.Config, learner: ppo.Learner, members: ppo.Member, n_m
 
 def train_host(files: Sequence[RunFiles], on_update: Callable[..., None] | None) -> None:
     """Train the members ``files[m].spec`` (equal but for seed and schedule) on their host-stepped
-    vector envs, as one group, writing each member's ``files[m]`` as training goes."""
+    envs, as one group, writing each member's ``files[m]`` as training goes."""
     specs = [member_files.spec for member_files in files]
     spec, n_members = specs[0], len(files)
-    envs = [make_vec_env(s, monitor_path=f.run_dir / rundir.MONITOR_FILE) for s, f in zip(specs, files, strict=True)]
-    config = spaces_config(spec, envs[0])
-    eval_envs = [make_vec_env(s, for_evaluation=True) for s in specs] if spec.eval_freq > 0 else []
+    envs = HostEnvs(specs)
+    config = spaces_config(spec, envs)
+    eval_envs = HostEnvs(specs, for_evaluation=True) if spec.eval_freq > 0 else None
     evaluate_every = eval_every(spec)
 
     one_by_one = [member_of(s) for s in specs]
@@ -148,17 +146,16 @@ def train_host(files: Sequence[RunFiles], on_update: Callable[..., None] | None)
     finite = jax.jit(jax.vmap(ppo.params_finite))
     split = jax.jit(jax.vmap(lambda k: jax.random.split(k, 4), out_axes=1))
     n_steps, n_envs, obs_size = config.n_steps, config.n_envs, config.observation_size
-    obs = np.zeros((n_members, n_envs, obs_size), np.float32)
-    for m, (s, env) in enumerate(zip(specs, envs, strict=True)):
-        env.seed(s.seed)  # as SB3's PPO(seed=...): env i is seeded with seed + i
-        obs[m] = env.reset()
-    episode_starts = np.ones((n_members, n_envs), bool)
+    for m, s in enumerate(specs):
+        envs.seed(m, s.seed)  # as SB3's PPO(seed=...): env i is seeded with seed + i
     alive = list(range(n_members))
+    obs = envs.reset(alive)
+    episode_starts = np.ones((n_members, n_envs), bool)
 
     def fail(m: int, err: BaseException) -> None:
         """Member ``m`` is failed with ``err``: no more steps of its env, no more writes of its files."""
         alive.remove(m)
-        envs[m].close()
+        envs.close(m)
         files[m].failed(err)
 
     num_timesteps = 0
@@ -183,43 +180,34 @@ def train_host(files: Sequence[RunFiles], on_update: Callable[..., None] | None)
             action, env_action, values, log_probs = jax.device_get(act(params, obs, noise, rollout_key, np.int32(step)))
             num_timesteps += n_envs
             calls += 1
-            stepped = []
-            for m in list(alive):
-                try:
-                    stepped.append((m, *envs[m].step(env_action[m])))
-                except Exception as err:  # this member's simulator failed; the others go on
-                    fail(m, err)
+            stepped = envs.step(env_action, alive)
+            for m, err in stepped.failed.items():  # this member's simulator failed; the others go on
+                fail(m, err)
             if not alive:
                 break
-            for m, _, _, _, infos in stepped:
-                files[m].episodes_seen([(i["episode"]["r"], i["episode"]["l"]) for i in infos if "episode" in i])
+            for m in alive:
+                if stepped.episodes[m]:
+                    files[m].episodes(*(np.asarray(column) for column in zip(*stepped.episodes[m], strict=True)))
             if evaluate_every and calls % evaluate_every == 0:
-                for m in alive:
-                    sync_envs_normalization(envs[m], eval_envs[m])
-                results = evaluate(eval_envs, predict, params, spec.eval_episodes, alive, obs_size)
+                eval_envs.sync_from(envs)
+                results, failed = evaluate(eval_envs, predict, params, spec.eval_episodes, alive)
+                for m, err in failed.items():
+                    fail(m, err)
                 for m in alive:
                     files[m].evaluation(num_timesteps, *results[m])
+                if not alive:
+                    break
             # collect_rollouts: bootstrap with V(terminal obs) where the time limit cut the episode
-            # (TimeoutsAsTerminal removed the flag when the spec says the cut is terminal)
-            cuts = {
-                m: [i for i, done in enumerate(dones) if done and infos[i].get("TimeLimit.truncated", False)]
-                for m, _, _, dones, infos in stepped
-            }
-            terminal_values = None
-            if any(cuts.values()):
-                terminal = np.zeros((n_members, n_envs, obs_size), np.float32)
-                for m, _, _, _, infos in stepped:
-                    for i in cuts[m]:
-                        terminal[m, i] = infos[i]["terminal_observation"]
-                terminal_values = np.asarray(value(params, terminal))
-            for m, new_obs, rewards, dones, _ in stepped:
-                rewards = rewards.astype(np.float32)
-                if cuts[m]:
-                    rewards[cuts[m]] += config.gamma * terminal_values[m, cuts[m]]
-                buffer_obs[m, step], buffer_actions[m, step], buffer_rewards[m, step] = obs[m], action[m], rewards
-                buffer_starts[m, step], buffer_values[m, step] = episode_starts[m], values[m]
-                buffer_log_probs[m, step] = log_probs[m]
-                obs[m], episode_starts[m] = new_obs, dones
+            # (HostEnvs marks no cut when the spec makes it terminal)
+            rewards = stepped.rewards
+            if stepped.cut[alive].any():
+                terminal_values = np.asarray(value(params, stepped.terminal_obs))
+                rewards = np.where(stepped.cut, rewards + config.gamma * terminal_values, rewards)
+            rows = np.asarray(alive, np.intp)
+            buffer_obs[rows, step], buffer_actions[rows, step] = obs[rows], action[rows]
+            buffer_rewards[rows, step], buffer_starts[rows, step] = rewards[rows], episode_starts[rows]
+            buffer_values[rows, step], buffer_log_probs[rows, step] = values[rows], log_probs[rows]
+            obs[rows], episode_starts[rows] = stepped.obs[rows], stepped.dones[rows]
         if not alive:
             break
         rollout = ppo.Rollout(
@@ -246,14 +234,14 @@ def train_host(files: Sequence[RunFiles], on_update: Callable[..., None] | None)
     for m in alive:
         files[m].done(
             functools.partial(
-                save_policy,
+                save_compiled_policy,
                 spec=specs[m],
-                env=envs[m],
                 config=config,
                 params=jax.device_get(_member(learner.params, m)),
+                normalizer=envs.normalizer(m),
                 num_timesteps=num_timesteps,
             )
         )
-        envs[m].close()
-    for eval_env in eval_envs:
-        eval_env.close()
+    envs.close()
+    if eval_envs is not None:
+        eval_envs.close()

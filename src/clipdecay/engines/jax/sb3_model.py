@@ -54,14 +54,12 @@ def policy_state_dict(config: Config, params: Any) -> dict[str, torch.Tensor]:
     return state
 
 
-def save_policy(
-    run_dir: Path, spec: RunSpec, env: VecEnv, config: Config, params: Any, num_timesteps: int
-) -> None:
+def save_policy(run_dir: Path, spec: RunSpec, env: VecEnv, config: Config, params: Any, num_timesteps: int) -> None:
     """Write ``params`` into ``run_dir`` as the sb3 engine writes its model: ``model.zip``, and
     ``vecnormalize.pkl`` (``env``'s VecNormalize statistics) when the spec normalizes.
 
     :param env: a vector env of ``spec`` from ``clipdecay.engines.vec_env.make_vec_env`` (its spaces shape the SB3
-        policy): the host path's training env (``save_compiled_policy`` makes one for the compiled path).
+        policy; ``save_compiled_policy`` makes one).
     :param num_timesteps: env steps trained, stored as the model's ``num_timesteps``.
     """
     model = build_model(spec, env)
@@ -73,9 +71,10 @@ def save_policy(
 def save_compiled_policy(
     run_dir: Path, spec: RunSpec, config: Config, params: Any, normalizer: vecnorm.Normalizer, num_timesteps: int
 ) -> None:
-    """``save_policy`` for the compiled path, whose env is JAX: the SB3 model is built on SB3's vector env of
-    ``spec``, whose VecNormalize (when the spec normalizes) gets ``normalizer``'s statistics as float64,
-    as VecNormalize keeps them (``returns``, each env's running return, is not saved by VecNormalize)."""
+    """``save_policy`` for the jax engine, whose envs are not SB3's (JAX envs, or the host path's
+    ``HostEnvs``): the SB3 model is built on SB3's vector env of ``spec``, whose VecNormalize (when the
+    spec normalizes) gets ``normalizer``'s statistics as float64, as VecNormalize keeps them
+    (``returns``, each env's running return, is not saved by VecNormalize)."""
     env = make_vec_env(spec)
     try:
         vec_normalize = unwrap_vec_normalize(env)
