@@ -5,7 +5,8 @@ The spec is the ``mujoco`` suite's (CleanRL's recipe), ``--env`` (default Hopper
 default 51,200 steps hold two evaluations). Rows, each a whole ``train`` / ``train_group`` call alone in
 a fresh spawned process pinned to the first core, compiling included:
 
-* sb3: ``clipdecay.engines.sb3.train``, seed 0;
+* sb3: ``clipdecay.engines.sb3.train``, seed 0, with SB3's value loss (``value_clip_loss: clipped``,
+  the one SB3 has; the suite's is CleanRL's max of the clipped and unclipped losses);
 * jax: ``clipdecay.engines.jax.train``, seed 0;
 * jax group: ``clipdecay.engines.jax.train_group`` of ``--members`` seeds (0, 1, ...), as the runner
   groups a task's runs: one vmapped policy call per env step and one vmapped update for all members;
@@ -48,9 +49,9 @@ def time_run(engine: str, env_id: str, timesteps: int, members: int) -> dict[str
     from clipdecay.spec import load_suite
 
     suite = load_suite("mujoco")
-    specs = [
-        suite.spec(env_id, "constant", seed, {"total_timesteps": timesteps}, engine=engine) for seed in range(members)
-    ]
+    # SB3's PPO has one value loss, the clipped prediction's; the suite's (CleanRL's max) costs the same
+    overrides = {"total_timesteps": timesteps, **({"value_clip_loss": "clipped"} if engine == "sb3" else {})}
+    specs = [suite.spec(env_id, "constant", seed, overrides, engine=engine) for seed in range(members)]
     with tempfile.TemporaryDirectory() as out:
         dirs = [Path(out) / str(seed) for seed in range(members)]
         started = time.perf_counter()

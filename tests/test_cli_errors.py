@@ -62,6 +62,17 @@ IN_PROCESS = [
     ("batch not dividing on jax", [*JAX, "--set", "batch_size=100"], "batch_size: 100 does not divide"),
     ("gSDE on discrete", [*TRAIN, "--set", "use_sde=true"], "use_sde: gSDE needs a continuous (Box) action space"),
     (
+        "CleanRL's value loss on sb3",
+        [*TRAIN, "--set", "clip_range_vf=0.2", "--set", "value_clip_loss=max"],
+        "value_clip_loss: SB3's PPO has only the clipped prediction's loss",
+    ),
+    ("value loss form without a value clip", [*JAX, "--set", "value_clip_loss=max"], "needs clip_range_vf"),
+    (
+        "return reset without reward scaling",
+        [*TRAIN, "--set", "normalize_reward_reset=termination"],
+        "needs normalize_reward",
+    ),
+    (
         "custom class on jax",
         [*LINEAR, "--engine", "jax", "--set", "clip_range.type=user_schedules:SquareRootClip"],
         "only the sb3 engine runs",

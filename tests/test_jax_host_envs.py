@@ -17,6 +17,12 @@ CASES = {
     "pendulum-normalized-cuts": PENDULUM_NORMALIZED,
     "cartpole-raw": ("paper", "CartPole-v1", {}),  # no VecNormalize, discrete actions
     "walker-bullet": ("paper", "Walker2DBulletEnv-v0", {"n_envs": 2}),  # PyBullet, TimeFeatureWrapper
+    # Gymnasium's NormalizeReward: the running return goes on through a cut (vec_env.ReturnsGoOnAtCuts)
+    "pendulum-returns-go-on": (
+        "paper-modern",
+        "Pendulum-v0",
+        {**PENDULUM_NORMALIZED[2], "normalize_reward_reset": "termination"},
+    ),
 }
 
 
@@ -60,6 +66,9 @@ def test_host_envs_step_as_sb3_stack(case):
             np.testing.assert_array_equal(step.cut[m], cut)
             for i in np.flatnonzero(cut):
                 np.testing.assert_array_equal(step.terminal_obs[m, i], infos[i]["terminal_observation"])
+                # VecNormalize restarts the running return at the cut; Gymnasium's NormalizeReward does not
+                restarted = unwrap_vec_normalize(env).returns[i] == 0.0
+                assert restarted == (specs[m].normalize_reward_reset == "episode_end")
             monitor = [
                 (float(info["episode"]["r"]), int(info["episode"]["l"]), info["timestep"], info["env"])
                 for info in infos
@@ -69,7 +78,7 @@ def test_host_envs_step_as_sb3_stack(case):
             episodes += len(monitor)
             cuts += sum(cut)
     assert episodes > 0, "no episode ended: the monitor rows were not compared"
-    if case == "pendulum-normalized-cuts":
+    if case.startswith("pendulum"):
         assert cuts > 0, "no time-limit cut: the bootstrap observations were not compared"
     for m, env in enumerate(theirs):
         vec_normalize = unwrap_vec_normalize(env)

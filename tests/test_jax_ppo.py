@@ -30,6 +30,7 @@ def small_config(**changes) -> ppo.Config:
         ent_coef=0.01,
         vf_coef=0.5,
         clip_range_vf=None,
+        value_clip_loss="clipped",
         max_grad_norm=0.5,
         normalize_advantage=True,
         use_sde=False,
@@ -41,16 +42,19 @@ def small_config(**changes) -> ppo.Config:
         log_std_init=0.0,
         normalize_obs=False,
         normalize_reward=False,
+        normalize_reward_reset="episode_end",
         bootstrap_timeouts=True,
     )
     return ppo.Config(**{**fields, **changes})
 
 
-@pytest.mark.parametrize("clip_range_vf", [None, 0.1])
+@pytest.mark.parametrize(("clip_range_vf", "value_clip_loss"), [(None, "clipped"), (0.1, "clipped"), (0.1, "max")])
 @pytest.mark.parametrize("clip_range", [0.05, 0.2])
 @pytest.mark.parametrize("normalize_advantage", [True, False])
-def test_clipped_surrogate_against_a_loop(clip_range, normalize_advantage, clip_range_vf) -> None:
-    config = small_config(normalize_advantage=normalize_advantage, clip_range_vf=clip_range_vf)
+def test_clipped_surrogate_against_a_loop(clip_range, normalize_advantage, clip_range_vf, value_clip_loss) -> None:
+    config = small_config(
+        normalize_advantage=normalize_advantage, clip_range_vf=clip_range_vf, value_clip_loss=value_clip_loss
+    )
     network = ppo.ActorCritic(config)
     params = network.init(jax.random.PRNGKey(0), jnp.zeros((1, 3)))
     rng = np.random.default_rng(1)
@@ -78,10 +82,17 @@ def test_clipped_surrogate_against_a_loop(clip_range, normalize_advantage, clip_
         kl.append((ratio - 1) - math.log(ratio))
         entropies.append(-sum(math.exp(v) * v for v in log_p))
     policy_loss = -np.mean(surrogate)
+    squared_errors = (returns - values) ** 2
     if clip_range_vf is not None:  # SB3: the prediction moves at most clip_range_vf from the rollout's
-        values = old_values + np.clip(values - old_values, -clip_range_vf, clip_range_vf)
+        clipped_values = old_values + np.clip(values - old_values, -clip_range_vf, clip_range_vf)
         assert np.any(np.abs(network.apply(params, obs)[3] - old_values) > clip_range_vf), "no value was clipped"
-    value_loss = np.mean((returns - values) ** 2)
+        clipped_errors = (returns - clipped_values) ** 2
+        if value_clip_loss == "max":  # CleanRL: per sample, the larger of the two
+            assert np.any(squared_errors > clipped_errors), "the max never took the unclipped loss"
+            squared_errors = np.maximum(squared_errors, clipped_errors)
+        else:
+            squared_errors = clipped_errors
+    value_loss = np.mean(squared_errors)
     assert float(info.policy_loss) == pytest.approx(policy_loss, rel=1e-5, abs=1e-7)
     assert float(info.clip_fraction) == pytest.approx(np.mean(clipped))
     assert float(info.approx_kl) == pytest.approx(np.mean(kl), rel=1e-4, abs=1e-8)
@@ -263,3 +274,33 @@ def test_whole_updates_equal_sb3_train_from_the_same_parameters_and_rollout(
         ):
             assert float(ours_value) == pytest.approx(sign * logged[sb3_key], rel=1e-4, abs=1e-6), sb3_key
         model.policy.load_state_dict(ours)  # the next update starts from one point in both
+
+
+@pytest.mark.parametrize("n_steps", [128, 256])
+def test_the_running_return_goes_on_through_a_cut_only_when_asked(n_steps) -> None:
+    """Pendulum-v0's episodes are cut at step 200. A rollout of 256 steps crosses the cut: VecNormalize's
+    running return restarted there, Gymnasium's NormalizeReward's (normalize_reward_reset: termination)
+    went on, so it holds more (every reward is negative). A rollout of 128 steps does not cross it, and
+    both are the same. Nothing else in the rollout depends on the setting."""
+    from clipdecay.engines.jax.adapters import config_from_spec, member_of
+    from clipdecay.engines.jax.envs import make_jax_env
+
+    env = make_jax_env("Pendulum-v0")
+    runs = {}
+    for reset in ("episode_end", "termination"):
+        overrides = {"n_steps": n_steps, "n_envs": 2, "batch_size": 64, "normalize_obs": True}
+        overrides.update(normalize_reward=True, normalize_reward_reset=reset)
+        spec = load_suite("paper-modern").spec("Pendulum-v0", "constant", 0, overrides, engine="jax")
+        config = config_from_spec(spec, env.observation_size, False, 1, env.action_low, env.action_high)
+        program = ppo.make_train(config, env)
+        runner = program.init(member_of(spec))
+        rollout = jax.jit(ppo.make_rollout(config, env))
+        runner, buffer, episodes, _ = rollout(runner, jax.random.PRNGKey(1), jax.random.PRNGKey(2))
+        runs[reset] = (np.asarray(runner.norm.returns), np.asarray(buffer.obs), int(np.sum(episodes.done)))
+    (restarted, obs, ended), (going_on, same_obs, same_ended) = runs["episode_end"], runs["termination"]
+    np.testing.assert_array_equal(obs, same_obs)
+    assert ended == same_ended == (2 if n_steps > 200 else 0)
+    if n_steps > 200:
+        assert np.all(going_on < restarted), (going_on, restarted)
+    else:
+        np.testing.assert_array_equal(going_on, restarted)

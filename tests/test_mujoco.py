@@ -20,15 +20,20 @@ def test_the_mujoco_suite_is_cleanrl_s_recipe() -> None:
         assert (spec.n_envs, spec.n_steps, spec.n_steps // spec.batch_size, spec.n_epochs) == (1, 2048, 32, 10)
         assert spec.learning_rate == LinearClip(3e-4) and spec.learning_rate(0.0) == 0.0  # anneal_lr, to 0
         assert (spec.gamma, spec.gae_lambda, spec.clip_range.initial, spec.clip_range_vf) == (0.99, 0.95, 0.2, 0.2)
+        assert spec.value_clip_loss == "max"  # clip_vloss: the larger of the clipped and unclipped losses
         assert (spec.ent_coef, spec.max_grad_norm, spec.vf_coef) == (0.0, 0.5, 0.25)  # 0.5 x CleanRL's 0.5 * mse
         assert (spec.net_arch_pi, spec.net_arch_vf) == ([64, 64], [64, 64])
         assert spec.activation == "tanh" and spec.ortho_init
         assert spec.normalize_obs and spec.normalize_reward and not spec.bootstrap_timeouts
+        assert spec.normalize_reward_reset == "termination"  # Gymnasium's NormalizeReward: not at a cut
         assert spec.total_timesteps == 1_000_000
-    assert suite.seeds == 10
-    for engine in ("sb3", "jax"):
-        for spec in suite.expand(seeds=[0], engine=engine):
-            get_check_spec(engine)(spec)
+    assert suite.seeds == 10 and suite.engine == "jax"
+    for spec in suite.expand(seeds=[0]):
+        get_check_spec("jax")(spec)
+        sb3_spec = spec.model_copy(update={"engine": "sb3"})
+        with pytest.raises(ValueError, match="--set value_clip_loss=clipped"):
+            get_check_spec("sb3")(sb3_spec)  # SB3 has no other value loss
+        get_check_spec("sb3")(sb3_spec.with_overrides({"value_clip_loss": "clipped"}))
 
 
 def test_the_zoo_suite_is_rl_zoo3_s_tuned_ppo() -> None:
@@ -48,7 +53,8 @@ def test_the_zoo_suite_is_rl_zoo3_s_tuned_ppo() -> None:
 @pytest.mark.parametrize("env_id", TASKS)
 @pytest.mark.parametrize("suite", ["mujoco", "mujoco-zoo"])
 def test_smoke(tmp_path, suite, env_id, engine) -> None:
-    spec = load_suite(suite).spec(env_id, "exponential", 0, TINY, engine=engine)
+    sb3_value_loss = {"value_clip_loss": "clipped"} if (suite, engine) == ("mujoco", "sb3") else {}
+    spec = load_suite(suite).spec(env_id, "exponential", 0, {**TINY, **sb3_value_loss}, engine=engine)
     get_train(engine)(spec, spec.run_dir(tmp_path))
     directory = spec.run_dir(tmp_path)
     assert rundir.read_result(directory)["status"] == "done"

@@ -46,7 +46,7 @@ from clipdecay.schedules import KLAdaptiveClip, Schedule, ScheduleError, UserSch
 ENGINES: tuple[str, ...] = ("sb3", "jax")
 """The training engines a spec may name; ``clipdecay.engines`` maps each to its module."""
 GRID_FIELDS = ("suite", "engine", "env_id", "schedule", "seed")
-WRITTEN_WHEN_SET: tuple[str, ...] = ("clip_range_vf",)
+WRITTEN_WHEN_SET: tuple[str, ...] = ("clip_range_vf", "value_clip_loss", "normalize_reward_reset")
 """RunSpec fields added after runs were committed; ``to_json`` leaves them out at their default."""
 
 
@@ -95,6 +95,11 @@ class RunSpec(BaseModel):
         gt=0,
         description="clip the value prediction to within this of the rollout's (SB3's clip_range_vf); None: none",
     )
+    value_clip_loss: Literal["clipped", "max"] = Field(
+        default="clipped",
+        description="with clip_range_vf, the value loss: clipped, the clipped prediction's alone (SB3); "
+        "max, the larger of the clipped and unclipped predictions' (CleanRL, OpenAI Baselines' PPO2)",
+    )
     max_grad_norm: float = Field(default=0.5, gt=0)
     normalize_advantage: bool = True
     use_sde: bool = False
@@ -106,6 +111,11 @@ class RunSpec(BaseModel):
     log_std_init: float = 0.0
     normalize_obs: bool = Field(default=False, description="VecNormalize observations")
     normalize_reward: bool = Field(default=False, description="VecNormalize rewards (returns-based scaling)")
+    normalize_reward_reset: Literal["episode_end", "termination"] = Field(
+        default="episode_end",
+        description="where reward scaling's running discounted return restarts: at any episode end (SB3's "
+        "VecNormalize), or at a termination and not at a time-limit cut (Gymnasium's NormalizeReward, CleanRL)",
+    )
     time_feature: bool = Field(default=False, description="sb3-contrib TimeFeatureWrapper")
     bootstrap_timeouts: bool = Field(
         default=True,
@@ -172,6 +182,10 @@ class RunSpec(BaseModel):
         rollout = self.n_steps * self.n_envs
         if self.batch_size > rollout:
             raise ValueError(f"batch_size ({self.batch_size}) is larger than a rollout (n_steps * n_envs = {rollout})")
+        if self.value_clip_loss != "clipped" and self.clip_range_vf is None:
+            raise ValueError(f"value_clip_loss {self.value_clip_loss!r} needs clip_range_vf (a number)")
+        if self.normalize_reward_reset != "episode_end" and not self.normalize_reward:
+            raise ValueError(f"normalize_reward_reset {self.normalize_reward_reset!r} needs normalize_reward: true")
         return self
 
     # --- what engines use ---

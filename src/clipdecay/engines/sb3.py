@@ -49,9 +49,15 @@ def library_versions() -> dict[str, str]:
 
 
 def check_spec(spec: RunSpec) -> None:
-    """Raise ``ValueError`` naming the field when SB3's PPO cannot run ``spec`` (gSDE on discrete actions)."""
+    """Raise ``ValueError`` naming the field when SB3's PPO cannot run ``spec`` (gSDE on discrete actions,
+    CleanRL's value loss)."""
     if spec.engine != "sb3":
         raise ValueError(f"engine: the sb3 engine trains specs with engine 'sb3', got {spec.engine!r}")
+    if spec.value_clip_loss != "clipped":
+        raise ValueError(
+            f"value_clip_loss: SB3's PPO has only the clipped prediction's loss ('clipped'), got "
+            f"{spec.value_clip_loss!r}; use --engine jax, or --set value_clip_loss=clipped"
+        )
     check_spaces(spec.env_id, spec.use_sde)
 
 

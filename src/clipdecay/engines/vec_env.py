@@ -8,7 +8,10 @@ Wrapper stack, inside out (the order matters):
 3. ``EpisodeStamp`` + ``VecMonitor``: ``monitor.csv`` gets one row per finished episode with its raw
    return (before any normalization), the global env step at which it ended and its vector index;
 4. ``VecNormalize`` (observations and/or rewards) when the spec asks;
-5. ``TimeoutsAsTerminal`` when ``bootstrap_timeouts`` is false: SB3 >= 1.4 bootstraps the value
+5. ``ReturnsGoOnAtCuts`` when ``normalize_reward_reset`` is ``termination``: VecNormalize's running
+   discounted return goes on through a time-limit cut, as Gymnasium's ``NormalizeReward`` (CleanRL's)
+   keeps it;
+6. ``TimeoutsAsTerminal`` when ``bootstrap_timeouts`` is false: SB3 >= 1.4 bootstraps the value
    where ``info["TimeLimit.truncated"]`` is set; removing the flag makes a time-limit cut a terminal
    state, which is what SB3 0.10/0.11 (the paper's) did.
 
@@ -63,6 +66,34 @@ class EpisodeStamp(VecEnvWrapper):
         return obs, rewards, dones, infos
 
 
+class ReturnsGoOnAtCuts(VecEnvWrapper):
+    """Around a ``VecNormalize``: where a time limit cut the episode, its running discounted return is
+    put back to what it was before ``VecNormalize`` set it to 0, so that it restarts at terminations only.
+
+    Gymnasium's ``NormalizeReward``, which CleanRL uses, computes ``returns = returns * gamma * (1 -
+    terminated) + reward``: a cut does not restart it. (At a termination Gymnasium restarts the return
+    before adding that step's reward, VecNormalize after; that difference stays.) The statistics, and
+    so ``vecnormalize.pkl``, remain VecNormalize's own: this wrapper only writes ``returns``.
+    """
+
+    def __init__(self, venv: VecNormalize):
+        super().__init__(venv)
+        self.vec_normalize = venv
+
+    def reset(self) -> Any:
+        return self.venv.reset()
+
+    def step_wait(self) -> Any:
+        returns = self.vec_normalize.returns.copy()
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for index in np.flatnonzero(dones):
+            if infos[index].get("TimeLimit.truncated", False):
+                # VecNormalize._update_reward: returns * gamma + reward, before it set the done env's to 0
+                gamma, reward = self.vec_normalize.gamma, self.vec_normalize.old_reward[index]
+                self.vec_normalize.returns[index] = returns[index] * gamma + reward
+        return obs, rewards, dones, infos
+
+
 class TimeoutsAsTerminal(VecEnvWrapper):
     """Makes a time-limit cut terminal for SB3, as SB3 0.10/0.11 treated it (no value bootstrap)."""
 
@@ -104,6 +135,8 @@ def make_vec_env(spec: RunSpec, monitor_path: Path | None = None, for_evaluation
             norm_reward=spec.normalize_reward and not for_evaluation,
             gamma=spec.gamma,
         )
+        if spec.normalize_reward_reset == "termination":
+            venv = ReturnsGoOnAtCuts(venv)
     if not spec.bootstrap_timeouts:
         venv = TimeoutsAsTerminal(venv)
     if for_evaluation:

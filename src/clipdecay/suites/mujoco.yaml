@@ -8,33 +8,38 @@
 #   num_minibatches 32, update_epochs 10   -> batch_size 2048 / 32 = 64, n_epochs 10
 #   learning_rate 3e-4, anneal_lr          -> learning_rate {type: linear, initial: 3e-4} (to 0)
 #   gamma 0.99, gae_lambda 0.95, norm_adv  -> the same (advantages normalized per minibatch)
-#   clip_coef 0.2, clip_vloss              -> the clip schedule's initial 0.2, clip_range_vf 0.2
+#   clip_coef 0.2, clip_vloss              -> the clip schedule's initial 0.2, clip_range_vf 0.2 and
+#                                             value_clip_loss max (the larger of the clipped and
+#                                             unclipped losses, CleanRL's v_loss_max)
 #   ent_coef 0, max_grad_norm 0.5          -> the same
 #   vf_coef 0.5 on 0.5 * the squared error -> vf_coef 0.25 on SB3's mean squared error (same gradient)
 #   64x64 tanh actor and critic, orthogonal init (sqrt 2; 0.01 actor head, 1.0 critic head), zero
 #   biases, state-independent log std starting at 0, Adam eps 1e-5 -> SB3's MlpPolicy defaults
-#   NormalizeObservation + clip 10, NormalizeReward(gamma) + clip 10 -> VecNormalize (clip 10 both)
+#   NormalizeObservation + clip 10, NormalizeReward(gamma) + clip 10 -> VecNormalize (clip 10 both), with
+#                                             normalize_reward_reset termination: the running return
+#                                             goes on through a time-limit cut, as NormalizeReward's
 #   ClipAction                             -> SB3 clips Box actions before the env step
 #   a time-limit cut ends the episode (next_done = terminated or truncated) -> bootstrap_timeouts false
 #
 # What the engines do otherwise, and cannot avoid doing:
-# * The value clip is SB3's: the loss of the clipped prediction alone. CleanRL takes the larger of the
-#   clipped and unclipped losses.
+# * The sb3 engine has SB3's value loss only, the clipped prediction's alone: it runs this suite with
+#   --set value_clip_loss=clipped, and says so when it is not given. The jax engine is the default.
 # * While the policy's clip range decays, the value clip stays at 0.2 (SB3's clip_range_vf is its own
 #   setting); CleanRL has one clip_coef for both, and no schedule for it.
 # * The learning rate is SB3's schedule, evaluated after each rollout: the first update uses
 #   3e-4 * (1 - 2048 / 1e6); CleanRL anneals before the rollout, from exactly 3e-4.
 # * SB3 trains while num_timesteps < total: 489 rollouts, 1,001,472 steps; CleanRL's 1M // 2048 = 488.
-# * VecNormalize resets its running return at any episode end; Gymnasium's NormalizeReward at a
-#   termination only.
+# * At a termination VecNormalize restarts the running return after adding that step's reward,
+#   Gymnasium's NormalizeReward before it; and NormalizeObservation's statistics also take in each
+#   episode's last observation, which VecNormalize's do not (it sees the reset one in its place).
 # * Gymnasium v5 tasks, where the Open RL Benchmark ran v4.
 # Evaluation, which CleanRL's training loop has none of, is rl-zoo3's default: 5 deterministic episodes
 # every 25,000 steps, on a copy of the normalization statistics.
 #
-# Both engines run it: sb3, and jax through its host-stepped path (MuJoCo is no JAX environment).
+# The jax engine runs it through its host-stepped path (MuJoCo is no JAX environment).
 name: mujoco
 description: Hopper, Walker2d and HalfCheetah v5 (MuJoCo) on CleanRL's PPO recipe, the paper's three schedules.
-engine: sb3
+engine: jax
 seeds: 10
 
 schedules:
@@ -52,6 +57,7 @@ defaults:
   gamma: 0.99
   gae_lambda: 0.95
   clip_range_vf: 0.2
+  value_clip_loss: max
   ent_coef: 0.0
   vf_coef: 0.25
   max_grad_norm: 0.5
@@ -62,6 +68,7 @@ defaults:
   log_std_init: 0.0
   normalize_obs: true
   normalize_reward: true
+  normalize_reward_reset: termination
   bootstrap_timeouts: false
   eval_freq: 25000
   eval_episodes: 5

@@ -36,6 +36,7 @@ def config_from_spec(
         ent_coef=spec.ent_coef,
         vf_coef=spec.vf_coef,
         clip_range_vf=spec.clip_range_vf,
+        value_clip_loss=spec.value_clip_loss,
         max_grad_norm=spec.max_grad_norm,
         normalize_advantage=spec.normalize_advantage,
         use_sde=spec.use_sde,
@@ -47,6 +48,7 @@ def config_from_spec(
         log_std_init=spec.log_std_init,
         normalize_obs=spec.normalize_obs,
         normalize_reward=spec.normalize_reward,
+        normalize_reward_reset=spec.normalize_reward_reset,
         bootstrap_timeouts=spec.bootstrap_timeouts,
     )
 

@@ -13,7 +13,8 @@ here for the whole group at once, in SB3's order and arithmetic:
 4. ``VecNormalize`` (when the spec normalizes): the float64 ``RunningMeanStd`` of the observations
    updated with the step's observations (after the reset), observations normalized and clipped to
    float32, the running discounted returns (float64) and their statistics updated, the rewards scaled
-   and clipped, the terminal observations normalized, and the returns of done envs set to 0;
+   and clipped, the terminal observations normalized, and the returns of done envs set to 0 (of
+   terminated ones only with ``normalize_reward_reset: termination``, as ``vec_env.ReturnsGoOnAtCuts``);
 5. ``TimeoutsAsTerminal``: a time-limit cut is bootstrapped only when ``spec.bootstrap_timeouts``.
 
 Why: in a group of ten Hopper-v5 members, SB3's wrappers (their per-step ``deepcopy`` of the infos,
@@ -95,6 +96,7 @@ class HostEnvs:
         self.norm_reward = spec.normalize_reward and not for_evaluation
         self.vec_normalize = spec.normalize_obs or spec.normalize_reward
         self.gamma, self.bootstrap_timeouts = spec.gamma, spec.bootstrap_timeouts
+        self.restart_at_terminations_only = spec.normalize_reward_reset == "termination"
         shape = self.observation_space.shape
         self.obs_rms, self.ret_rms = RunningStats.fresh(self.n_members, shape), RunningStats.fresh(self.n_members, ())
         self.returns = np.zeros((self.n_members, self.n_envs))
@@ -198,7 +200,8 @@ class HostEnvs:
             rewards[rows] = np.clip(rewards[rows] / scale, -vecnorm.CLIP, vecnorm.CLIP).astype(np.float32)
         terminal_obs[rows] = self._normalized(rows, terminal)
         terminal_obs[~cut] = 0.0
-        self.returns[rows] = np.where(dones[rows], 0.0, self.returns[rows])
+        restart = dones[rows] & ~truncated[rows] if self.restart_at_terminations_only else dones[rows]
+        self.returns[rows] = np.where(restart, 0.0, self.returns[rows])
         return Step(obs, rewards, dones, cut, terminal_obs, episodes, failed)
 
     def close(self, m: int | None = None) -> None:

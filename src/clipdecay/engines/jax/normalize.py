@@ -115,17 +115,18 @@ def update_obs(norm: Normalizer, obs_batch: jax.Array) -> Normalizer:
 
 
 def update_and_normalize_reward(
-    norm: Normalizer, reward: jax.Array, done: jax.Array, gamma: float, clip: float = CLIP
+    norm: Normalizer, reward: jax.Array, restart: jax.Array, gamma: float, clip: float = CLIP
 ) -> tuple[Normalizer, jax.Array]:
     """One step's rewards ``(n_envs,)`` scaled by the running std of the discounted return.
 
     ``VecNormalize.step_wait`` in its order: ``returns = returns * gamma + reward``; the return
     statistics are updated with ``returns`` (the ``n_envs`` slots of the step as one batch); the reward
     is scaled by the *updated* statistics, ``clip(reward / sqrt(var + 1e-8), -clip, clip)``; then the
-    returns of the slots whose episode ended (``done``: terminated or truncated) restart at 0.
+    returns of the slots in ``restart`` start again at 0: VecNormalize's every episode end (terminated or
+    truncated), or the terminations alone, as Gymnasium's NormalizeReward (``normalize_reward_reset``).
     """
     returns = norm.returns * gamma + reward
     return_rms = update_running_mean_std(norm.return_rms, returns)
     scaled = jnp.clip(reward / jnp.sqrt(return_rms.var + EPSILON), -clip, clip).astype(jnp.float32)
-    returns = jnp.where(done, 0.0, returns)
+    returns = jnp.where(restart, 0.0, returns)
     return Normalizer(obs_rms=norm.obs_rms, return_rms=return_rms, returns=returns), scaled

@@ -71,6 +71,7 @@ class Config:
     ent_coef: float
     vf_coef: float
     clip_range_vf: float | None
+    value_clip_loss: str  # "clipped" (SB3) or "max" (CleanRL); see ppo_loss
     max_grad_norm: float
     normalize_advantage: bool
     use_sde: bool
@@ -82,6 +83,7 @@ class Config:
     log_std_init: float
     normalize_obs: bool
     normalize_reward: bool
+    normalize_reward_reset: str  # "episode_end" (VecNormalize) or "termination" (Gymnasium's NormalizeReward)
     bootstrap_timeouts: bool
 
     def __post_init__(self) -> None:
@@ -290,11 +292,17 @@ def ppo_loss(
     log_ratio = new_log_prob - batch.old_log_prob
     ratio = jnp.exp(log_ratio)
     policy_loss = -jnp.minimum(advantages * ratio, advantages * jnp.clip(ratio, 1 - clip_range, 1 + clip_range)).mean()
-    if config.clip_range_vf is not None:
-        # PPO.train: the prediction is kept within clip_range_vf of the rollout's value. SB3 takes the
-        # loss of the clipped prediction alone, not the max of clipped and unclipped (CleanRL, PPO2)
-        values = batch.old_values + jnp.clip(values - batch.old_values, -config.clip_range_vf, config.clip_range_vf)
-    value_loss = jnp.mean((batch.returns - values) ** 2)
+    if config.clip_range_vf is None:
+        value_loss = jnp.mean((batch.returns - values) ** 2)
+    else:
+        # the prediction kept within clip_range_vf of the rollout's value. SB3's PPO.train takes the loss
+        # of the clipped prediction alone; CleanRL's ppo_continuous_action.py (and OpenAI Baselines'
+        # PPO2) the larger of the clipped and the unclipped losses, per sample
+        clipped = batch.old_values + jnp.clip(values - batch.old_values, -config.clip_range_vf, config.clip_range_vf)
+        if config.value_clip_loss == "max":
+            value_loss = jnp.mean(jnp.maximum((batch.returns - values) ** 2, (batch.returns - clipped) ** 2))
+        else:
+            value_loss = jnp.mean((batch.returns - clipped) ** 2)
     mean_entropy = entropy(dist).mean()
     loss = policy_loss - config.ent_coef * mean_entropy + config.vf_coef * value_loss  # entropy_loss = -mean(entropy)
 
@@ -615,7 +623,9 @@ def make_rollout(
                 norm = vecnorm.update_obs(norm, obs)
                 obs, final_obs = vecnorm.normalize_obs(norm, obs), vecnorm.normalize_obs(norm, final_obs)
             if config.normalize_reward:
-                norm, reward = vecnorm.update_and_normalize_reward(norm, reward, done, config.gamma)
+                # the running return restarts at any episode end (VecNormalize) or at a termination only
+                restart = out.terminated if config.normalize_reward_reset == "termination" else done
+                norm, reward = vecnorm.update_and_normalize_reward(norm, reward, restart, config.gamma)
             if config.bootstrap_timeouts:
                 # collect_rollouts (SB3 GH #633): at a time-limit cut, bootstrap with V(terminal obs)
                 cut = out.truncated & ~out.terminated
@@ -803,9 +813,7 @@ def make_train(config: Config, env: Any, eval_episodes: int = 5) -> Program:
 
         def step(runner: RunnerState, plan: UpdatePlan) -> tuple[RunnerState, UpdateOutput]:
             # a padding slot leaves the state as it is and computes nothing (an unbatched predicate)
-            return jax.lax.cond(
-                plan.active, lambda: update(runner, member, eval_key, plan), lambda: (runner, skipped)
-            )
+            return jax.lax.cond(plan.active, lambda: update(runner, member, eval_key, plan), lambda: (runner, skipped))
 
         return jax.lax.scan(step, runner, plans)
 
