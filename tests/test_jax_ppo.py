@@ -213,8 +213,15 @@ def test_distributions_against_sb3(kind) -> None:
         # entropy bonus, VecNormalize of observations and rewards, time-limit cuts bootstrapped; with
         # the whole rollout as the one minibatch, as above
         pytest.param("mujoco-zoo", "Hopper-v5", "linear", {"batch_size": 512}, marks=pytest.mark.slow),
-        # CleanRL's recipe: the value clip, the annealed learning rate, time-limit cuts terminal
-        pytest.param("mujoco", "Hopper-v5", "exponential", {"batch_size": 2048}, marks=pytest.mark.slow),
+        # CleanRL's recipe: the value clip, the annealed learning rate, time-limit cuts terminal; with
+        # SB3's value loss, the one SB3 has (the max form against a hand loop: test_clipped_surrogate...)
+        pytest.param(
+            "mujoco",
+            "Hopper-v5",
+            "exponential",
+            {"batch_size": 2048, "value_clip_loss": "clipped"},
+            marks=pytest.mark.slow,
+        ),
     ],
 )
 def test_whole_updates_equal_sb3_train_from_the_same_parameters_and_rollout(
