@@ -20,8 +20,9 @@ $(STAMP): pyproject.toml Makefile
 	$(BIN)/python -m pip install --quiet --no-compile -e '.[all,test]'
 	touch $(STAMP)
 
-# Every core (pytest-xdist); tests that must not share the machine with each other, such as the Ray
-# executor's, carry one xdist_group and run on one worker. The unit tier alone: pytest -m "not slow".
+# Every core (pytest-xdist); the tests that start several compiling processes (Ray, two-worker grids,
+# Ctrl-C, the compile cache) carry xdist_group("many-processes") and run one after another on one
+# worker (docs/development.md, "Tests"). The unit tier alone: pytest -m "not slow".
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n auto --dist loadgroup --durations=20
 

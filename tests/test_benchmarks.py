@@ -28,6 +28,7 @@ def _env() -> dict[str, str]:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("many-processes")
 def test_roofline_smoke(tmp_path: Path) -> None:
     """roofline.py on a tiny CartPole group of 2 (3 programs compiled: about 30 s of CPU)."""
     out = tmp_path / "roofline.json"
@@ -157,6 +158,7 @@ def test_bullet_speed_smoke() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("many-processes")
 def test_host_group_smoke(tmp_path: Path) -> None:
     """host_group.py on 2 updates of 256 Hopper-v5 steps: three rows whose ratios are their rates'."""
     out = tmp_path / "table.md"

@@ -78,6 +78,7 @@ def train(out: Path, xdg_cache_home: Path, *, variable: str | None = None, flag:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("many-processes")
 def test_the_cache_is_private_filled_turned_off_by_variable_and_flag_and_changes_no_file(tmp_path) -> None:
     home = tmp_path / "xdg"
     cache = home / "clipdecay" / "jax" / cpu_fingerprint()

@@ -16,6 +16,7 @@ STEPS = 20480
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("many-processes")
 @pytest.mark.parametrize("to", ["process group", "driver"])
 def test_ctrl_c_stops_the_grid_with_one_line_per_interrupted_run_and_a_rerun_finishes_it(tmp_path, to) -> None:
     # 20,480 steps a run: far more than can be trained between the signal and the driver's exit, so

@@ -134,6 +134,7 @@ def _freeze_tree(root: psutil.Process) -> list[psutil.Process]:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("many-processes")
 def test_kill_9_of_a_worker_then_rerun_completes_each_run_exactly_once(tmp_path, local_grid) -> None:
     specs, reference_out, _ = local_grid
     grid = cli_run(tmp_path, "--workers", "1")
@@ -176,6 +177,7 @@ def test_kill_9_of_a_worker_then_rerun_completes_each_run_exactly_once(tmp_path,
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("many-processes")
 def test_kill_9_of_the_whole_grid_then_rerun_redoes_only_incomplete_runs(tmp_path, local_grid) -> None:
     specs, reference_out, _ = local_grid
     grid = cli_run(tmp_path, "--workers", "2")
@@ -208,6 +210,7 @@ def test_one_worker_trains_the_longest_job_first(tmp_path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("many-processes")
 def test_a_one_task_jax_grid_split_over_two_workers_gives_the_runs_of_one_group(tmp_path, jax_one_worker, capsys):
     specs = jax_grid()
     args = ["run", "quick", "--engine", "jax", "--seed-list", "0", "1", "--workers", "2", "--out", str(tmp_path)]
@@ -240,6 +243,7 @@ def monitor_start(run_dir: Path) -> float:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("many-processes")
 @pytest.mark.filterwarnings("ignore:.*CartPole-v0 is out of date")
 def test_a_host_stepped_group_is_split_over_the_workers(tmp_path) -> None:
     suite = load_suite("quick")

@@ -17,7 +17,7 @@ from clipdecay import runner
 from clipdecay.spec import load_suite
 
 # one Ray instance at a time: under pytest-xdist these tests share one worker (make test: --dist loadgroup)
-pytestmark = pytest.mark.xdist_group("ray")
+pytestmark = pytest.mark.xdist_group("many-processes")
 
 
 @pytest.mark.slow
