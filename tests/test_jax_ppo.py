@@ -283,6 +283,7 @@ def test_whole_updates_equal_sb3_train_from_the_same_parameters_and_rollout(
         model.policy.load_state_dict(ours)  # the next update starts from one point in both
 
 
+@pytest.mark.slow  # two compiled rollouts per case: about 20 s
 @pytest.mark.parametrize("n_steps", [128, 256])
 def test_the_running_return_goes_on_through_a_cut_only_when_asked(n_steps) -> None:
     """Pendulum-v0's episodes are cut at step 200. A rollout of 256 steps crosses the cut: VecNormalize's
