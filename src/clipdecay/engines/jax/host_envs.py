@@ -51,18 +51,17 @@ class RunningStats(NamedTuple):
             np.zeros((n_members, *shape)), np.ones((n_members, *shape)), np.full(n_members, vecnorm.COUNT_EPSILON)
         )
 
-    def updated(self, rows: np.ndarray, batch: np.ndarray) -> RunningStats:
-        """``RunningMeanStd.update`` of the members ``rows`` with ``batch`` (len(rows), n, *shape): the
-        moments of the n samples merged term by term as ``update_from_moments`` writes them."""
+    def update(self, rows: np.ndarray, batch: np.ndarray) -> None:
+        """``RunningMeanStd.update`` of the members ``rows`` with ``batch`` (len(rows), n, *shape), in
+        place: the moments of the n samples merged term by term as ``update_from_moments`` writes them."""
         batch_mean, batch_var, batch_count = np.mean(batch, axis=1), np.var(batch, axis=1), batch.shape[1]
         mean, var, count = self.mean[rows], self.var[rows], self.count[rows]
         count_ = count.reshape(-1, *([1] * (mean.ndim - 1)))
         delta = batch_mean - mean
         tot_count = count_ + batch_count
         new_mean = mean + delta * batch_count / tot_count
-        m_2 = var * count_ + batch_var * batch_count + np.square(delta) * count_ * batch_count / (count_ + batch_count)
-        self.mean[rows], self.var[rows], self.count[rows] = new_mean, m_2 / (count_ + batch_count), batch_count + count
-        return self
+        m_2 = var * count_ + batch_var * batch_count + np.square(delta) * count_ * batch_count / tot_count
+        self.mean[rows], self.var[rows], self.count[rows] = new_mean, m_2 / tot_count, batch_count + count
 
 
 class Step(NamedTuple):
@@ -138,10 +137,10 @@ class HostEnvs:
             self._seeds[m] = None  # DummyVecEnv: seeds are used once
         self.episode_returns[rows], self.episode_lengths[rows], self.returns[rows] = 0, 0, 0.0
         raw = self._raw[rows]
-        if self.vec_normalize and self.training and self.norm_obs:
-            self.obs_rms.updated(rows, raw)
+        if self.training and self.norm_obs:
+            self.obs_rms.update(rows, raw)
         obs = np.zeros((self.n_members, self.n_envs, *self.observation_space.shape), np.float32)
-        obs[rows] = self._normalized(rows, raw) if self.vec_normalize else raw
+        obs[rows] = self._normalized(rows, raw)
         return obs
 
     def step(self, actions: np.ndarray, members: Sequence[int]) -> Step:
@@ -181,27 +180,26 @@ class HostEnvs:
             )
             self.episode_returns[member, i], self.episode_lengths[member, i] = 0, 0
 
-        obs = np.zeros((*shape, *self.observation_space.shape), np.float32)
-        terminal_obs = np.zeros_like(obs)
-        cut = truncated & self.bootstrap_timeouts
-        raw, terminal = self._raw[rows], terminal_raw[rows]
-        if not self.vec_normalize:
-            obs[rows], terminal_obs[rows] = raw, terminal
-            terminal_obs[~cut] = 0.0
-            return Step(obs, rewards, dones, cut, terminal_obs, episodes, failed)
+        # VecNormalize.step_wait's order; norm_obs and norm_reward imply a VecNormalize
+        raw = self._raw[rows]
         if self.training and self.norm_obs:
-            self.obs_rms.updated(rows, raw)
+            self.obs_rms.update(rows, raw)
+        obs = np.zeros((*shape, *self.observation_space.shape), np.float32)
         obs[rows] = self._normalized(rows, raw)
-        if self.training:
+        if self.vec_normalize and self.training:
             self.returns[rows] = self.returns[rows] * self.gamma + rewards[rows]
-            self.ret_rms.updated(rows, self.returns[rows])
+            self.ret_rms.update(rows, self.returns[rows])
         if self.norm_reward:
             scale = np.sqrt(self.ret_rms.var[rows] + vecnorm.EPSILON)[:, None]
             rewards[rows] = np.clip(rewards[rows] / scale, -vecnorm.CLIP, vecnorm.CLIP).astype(np.float32)
-        terminal_obs[rows] = self._normalized(rows, terminal)
-        terminal_obs[~cut] = 0.0
-        restart = dones[rows] & ~truncated[rows] if self.restart_at_terminations_only else dones[rows]
-        self.returns[rows] = np.where(restart, 0.0, self.returns[rows])
+        cut = truncated & self.bootstrap_timeouts
+        terminal_obs = np.zeros_like(obs)
+        if cut[rows].any():  # only a cut's observation is used (its value is bootstrapped)
+            terminal_obs[rows] = self._normalized(rows, terminal_raw[rows])
+            terminal_obs[~cut] = 0.0
+        if self.vec_normalize:
+            restart = dones[rows] & ~truncated[rows] if self.restart_at_terminations_only else dones[rows]
+            self.returns[rows] = np.where(restart, 0.0, self.returns[rows])
         return Step(obs, rewards, dones, cut, terminal_obs, episodes, failed)
 
     def close(self, m: int | None = None) -> None:
