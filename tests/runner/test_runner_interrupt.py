@@ -4,6 +4,7 @@ import os
 import re
 import signal
 import subprocess
+import sys
 import time
 
 import pytest
@@ -73,3 +74,30 @@ def test_an_interrupt_during_a_jobs_start_is_held_until_the_job_is_recorded(sign
         steps.append("after the block")
     assert steps == ["recorded"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handlers are back
+
+
+# A worker whose interrupt lands in a finalizer: Python prints "Exception ignored in" and drops the
+# KeyboardInterrupt there, so the worker must be interrupted again once the finalizer has returned.
+FINALIZER_WORKER = """
+import os, signal, sys, time
+from clipdecay.runner import interrupt
+
+class SignalledWhileFinalized:
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.2)  # the handler runs here, inside the finalizer
+
+interrupt.interrupt_once()
+try:
+    SignalledWhileFinalized()
+    time.sleep(20)
+    print("trained on")
+except KeyboardInterrupt:
+    sys.exit(interrupt.EXIT_INTERRUPTED)
+"""
+
+
+def test_an_interrupt_that_lands_in_a_finalizer_is_raised_again_after_it() -> None:
+    worker = subprocess.run([sys.executable, "-c", FINALIZER_WORKER], capture_output=True, text=True, timeout=60)
+    assert (worker.returncode, worker.stdout) == (interrupt.EXIT_INTERRUPTED, ""), worker.stdout + worker.stderr
+    assert "Exception ignored" not in worker.stderr and "Traceback" not in worker.stderr, worker.stderr

@@ -9,7 +9,9 @@ one line per interrupted run.
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -64,7 +66,8 @@ EXIT_INTERRUPTED = 128 + signal.SIGINT
 def interrupt_once() -> None:
     """In a worker: the first SIGINT or SIGTERM raises ``KeyboardInterrupt``, and every later one is
     ignored. An ignored SIGINT (a grid started in the background of a non-interactive shell) stays
-    ignored."""
+    ignored. An interrupt that Python drops because it landed in a finalizer is raised again after
+    it (``tests/runner/test_runner_interrupt.py``)."""
 
     def first_interrupt(signum: int, frame: Any) -> None:
         for handled in signals:
@@ -73,11 +76,28 @@ def interrupt_once() -> None:
             signal.signal(handled, _ignore)
         raise KeyboardInterrupt
 
+    def lost_interrupt_again(unraisable: Any) -> None:
+        # Python prints and drops an exception raised in a finalizer (a ``__del__``, a weakref
+        # callback): an interrupt that lands in one is lost, and the worker would train on until the
+        # driver kills it. Ask again from a thread, so that the signal arrives once the finalizer
+        # has returned; one that lands in a finalizer again comes back here.
+        if (
+            not issubclass(unraisable.exc_type, KeyboardInterrupt)
+            or threading.current_thread() is not threading.main_thread()
+        ):
+            previous_hook(unraisable)
+            return
+        for handled in signals:
+            signal.signal(handled, first_interrupt)
+        threading.Timer(0.01, os.kill, (os.getpid(), signal.SIGTERM)).start()
+
     signals = [signal.SIGTERM]
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         signals.append(signal.SIGINT)
     for handled in signals:
         signal.signal(handled, first_interrupt)
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = lost_interrupt_again
 
 
 def _ignore(signum: int, frame: Any) -> None:
