@@ -99,9 +99,8 @@ def test_the_cache_is_private_filled_turned_off_by_variable_and_flag_and_changes
     assert not (tmp_path / "xdg-off" / "clipdecay").exists(), f"{ENV_VAR}=0 still made a cache directory"
     assert differences(cold, no_cache) == []
 
-    train(tmp_path / "flag", tmp_path / "xdg-flag", flag=True)
-    assert not (tmp_path / "xdg-flag" / "clipdecay").exists(), "--no-compile-cache still made a cache directory"
-
+    # the flag wins over a variable that names a directory (which cache_directory's test follows)
     elsewhere = tmp_path / "elsewhere" / "cache"
-    train(tmp_path / "moved", tmp_path / "xdg-moved", variable=str(elsewhere))
-    assert any((elsewhere / cpu_fingerprint()).iterdir()) and not (tmp_path / "xdg-moved" / "clipdecay").exists()
+    train(tmp_path / "flag", tmp_path / "xdg-flag", variable=str(elsewhere), flag=True)
+    assert not (tmp_path / "xdg-flag" / "clipdecay").exists(), "--no-compile-cache still made a cache directory"
+    assert not elsewhere.exists(), f"--no-compile-cache still used {ENV_VAR}'s directory"

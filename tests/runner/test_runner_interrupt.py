@@ -13,15 +13,15 @@ from runner_grids import cli_run, tiny_grid, wait_for
 from clipdecay import rundir
 from clipdecay.runner import interrupt
 
-STEPS = 20480
+STEPS = 8192
 
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("many-processes")
 @pytest.mark.parametrize("to", ["process group", "driver"])
 def test_ctrl_c_stops_the_grid_with_one_line_per_interrupted_run_and_a_rerun_finishes_it(tmp_path, to) -> None:
-    # 20,480 steps a run: far more than can be trained between the signal and the driver's exit, so
-    # every run that was training is interrupted, and a rerun still takes only a minute or two
+    # 8,192 steps a run (seconds of training): far more than can be trained between the signal and
+    # the driver's exit, so every run that was training is interrupted, and a rerun is short
     budget = ("--workers", "2", "--set", f"total_timesteps={STEPS}")
     run_dirs = [spec.run_dir(tmp_path) for spec in tiny_grid(total_timesteps=STEPS)]
     runs = len(run_dirs)

@@ -38,7 +38,7 @@ def test_ray_executor_on_a_local_ray_instance_matches_the_local_executor(tmp_pat
 def test_a_ray_grid_shows_the_steps_of_runs_while_they_train(tmp_path) -> None:
     """A Ray task reports its env steps to the driver's StepBoard as it trains, so the grid's progress
     moves before the run returns: a count between 0 and the budget can only have come from there."""
-    spec = load_suite("quick").spec("CartPole-v1", "constant", 0, {"total_timesteps": 20480, "eval_freq": 0})
+    spec = load_suite("quick").spec("CartPole-v1", "constant", 0, {"total_timesteps": 8192, "eval_freq": 0})
     seen: list[int] = []
     summary = runner.run_grid([spec], tmp_path, executor="ray", workers=1, quiet=True, on_progress=seen.append)
     assert summary.exit_code == 0 and seen[-1] == spec.total_timesteps
