@@ -17,6 +17,9 @@ from pathlib import Path
 
 import pytest
 
+# the module's tests share one xdist worker, so that its venv fixture (one per worker) is built once
+pytestmark = pytest.mark.xdist_group("wheel")
+
 ROOT = Path(__file__).resolve().parents[1]
 TORCH = "torch==2.13.0"  # the Makefile's pin: the CPU build, never the CUDA one
 EXTRA_MODULES = ("jax", "jaxlib", "gymnax", "flax", "optax", "pybullet", "pybullet_envs_gymnasium", "ray", "mujoco")

@@ -26,6 +26,9 @@ from clipdecay.analysis import load, metrics, runs, zoo
 from clipdecay.analysis.table import PAPER_TASKS
 from clipdecay.schedules import ConstantClip, ExponentialClip, LinearClip
 
+# the module's tests share one xdist worker, so that its rl_zoo3 runs (a fixture per worker) are trained once
+pytestmark = pytest.mark.xdist_group("rl-zoo3")
+
 # CI keeps a copy of the team's shared/ folder beside the clone
 AUTHORS_LOGS = Path(__file__).resolve().parents[1].parent / "shared" / "paper" / "authors-logs" / "ppo"
 needs_authors_logs = pytest.mark.skipif(

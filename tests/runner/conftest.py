@@ -5,6 +5,18 @@ from runner_grids import jax_grid, tiny_grid
 
 from clipdecay import runner
 
+SESSION_GRIDS = {"local_grid", "jax_one_worker"}
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The tests that use a session grid run on one worker, the many-processes group's (where most of
+    them are already): under pytest-xdist every worker builds a session fixture of its own, so the
+    grid is trained once, not once per worker."""
+    for item in items:
+        uses_a_grid = SESSION_GRIDS & set(getattr(item, "fixturenames", ()))
+        if uses_a_grid and not any(item.iter_markers("xdist_group")):
+            item.add_marker(pytest.mark.xdist_group("many-processes"))
+
 
 @pytest.fixture(scope="session")
 def local_grid(tmp_path_factory):
