@@ -9,7 +9,7 @@ OUT    ?= runs
 # Python writes each module's bytecode at its first import, and every later process reads it. Where
 # the environment sets PYTHONDONTWRITEBYTECODE (as this project's CI machine does), every process
 # (each test worker, grid worker and CLI call) would compile jax, torch and SB3 from source again:
-# importing the two engines took 23.5 s without bytecode against 7.0 s with it (docs/development.md).
+# importing the two engines took about 20 s without bytecode and 8 s with it (docs/development.md).
 unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: install test reproduce reproduce-classic clean
