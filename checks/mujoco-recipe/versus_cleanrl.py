@@ -2,8 +2,7 @@
 
     .venv/bin/python checks/mujoco-recipe/versus_cleanrl.py > checks/mujoco-recipe/versus-cleanrl.csv
 
-Ours: the constant runs of ``mujoco/jax`` in the committed report's ``runs.csv``, or in the ``runs.csv``
-given as the one argument (Gymnasium v5 tasks).
+Ours: the constant runs of ``mujoco/jax`` in the committed report's ``runs.csv`` (Gymnasium v5 tasks).
 CleanRL's: ``cleanrl-<task>-v4.csv`` beside this file (``cleanrl_returns.py`` over its logs; v4 tasks,
 as in its benchmark). For each task and reading, the difference of means (ours minus CleanRL's) with
 Welch's two-sided 95% interval and two-sided p (``scipy.stats.ttest_ind``, ``equal_var=False``).
@@ -20,7 +19,7 @@ HERE = Path(__file__).resolve().parent
 TASKS = {"Hopper-v5": "cleanrl-hopper-v4.csv", "HalfCheetah-v5": "cleanrl-halfcheetah-v4.csv"}
 READINGS = ("last100", "mean_all")
 
-runs = pd.read_csv(sys.argv[1] if len(sys.argv) > 1 else HERE.parent.parent / "results" / "report" / "runs.csv")
+runs = pd.read_csv(HERE.parent.parent / "results" / "report" / "runs.csv")
 ours_all = runs[(runs["group"] == "mujoco/jax") & (runs["schedule"] == "constant")]
 writer = csv.writer(sys.stdout, lineterminator="\n")
 writer.writerow(["env_id", "metric", "n", "mean", "sd", "n_cleanrl", "mean_cleanrl", "sd_cleanrl",
