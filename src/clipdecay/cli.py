@@ -17,6 +17,7 @@ from typing import Any
 from clipdecay import rundir, runner
 from clipdecay.engines import compile_cache, engine
 from clipdecay.extras import MissingExtra, needs
+from clipdecay.registry import env_spaces
 from clipdecay.schedules import schedule_types_help
 from clipdecay.spec import SpecError, load_suite, packaged_suites, parse_overrides
 
@@ -145,6 +146,14 @@ def _compress(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_envs(env_ids: Sequence[str]) -> None:
+    """Make each task's env once (``registry.env_spaces``) before any engine is imported: a task whose
+    extra is missing (PyBullet, MuJoCo) is then an error within about a second, not after the engine's
+    imports (the jax engine's take about 6 s). The engines' own checks find the spaces cached."""
+    for env_id in sorted(set(env_ids)):
+        env_spaces(env_id)
+
+
 def _train(args: argparse.Namespace) -> int:
     suite = load_suite(args.suite)
     overrides: dict[str, Any] = parse_overrides(args.set)
@@ -159,6 +168,7 @@ def _train(args: argparse.Namespace) -> int:
         with needs("tensorboard", "--tensorboard"):
             import tensorboard  # noqa: F401
 
+    _check_envs([spec.env_id])
     trainer = engine(spec.engine)
     trainer.check_spec(spec)  # what the engine cannot run is an error before anything is created
     run_dir = spec.run_dir(args.out)
@@ -222,6 +232,7 @@ def _run(args: argparse.Namespace) -> int:
     suite = load_suite(args.suite)
     seeds = args.seed_list if args.seed_list is not None else (range(args.seeds) if args.seeds else None)
     specs = suite.expand(args.envs, args.schedules, seeds, parse_overrides(args.set), args.engine)
+    _check_envs([spec.env_id for spec in specs])
     for name in sorted({spec.engine for spec in specs}):
         engine(name)  # imported now, so that a missing extra is an error before any work starts
     summary = runner.run_grid(
