@@ -79,7 +79,7 @@ def train(out: Path, xdg_cache_home: Path, *, variable: str | None = None, flag:
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("many-processes")
-def test_the_cache_is_private_filled_turned_off_by_variable_and_flag_and_changes_no_file(tmp_path) -> None:
+def test_the_cache_is_private_filled_turned_off_by_the_flag_and_changes_no_file(tmp_path) -> None:
     home = tmp_path / "xdg"
     cache = home / "clipdecay" / "jax" / cpu_fingerprint()
     cold = train(tmp_path / "cold", home)
@@ -94,13 +94,25 @@ def test_the_cache_is_private_filled_turned_off_by_variable_and_flag_and_changes
     assert sorted(p.name for p in cache.iterdir()) == entries, "a second run of the same programs added entries"
     assert differences(cold, warm) == []
 
-    # (other libraries may keep caches of their own in XDG_CACHE_HOME: matplotlib its font list)
-    no_cache = train(tmp_path / "off", tmp_path / "xdg-off", variable="0")
-    assert not (tmp_path / "xdg-off" / "clipdecay").exists(), f"{ENV_VAR}=0 still made a cache directory"
-    assert differences(cold, no_cache) == []
-
-    # the flag wins over a variable that names a directory (which cache_directory's test follows)
+    # the flag wins over a variable that names a directory (which cache_directory's test follows), and
+    # a run without the cache has the same files
     elsewhere = tmp_path / "elsewhere" / "cache"
-    train(tmp_path / "flag", tmp_path / "xdg-flag", variable=str(elsewhere), flag=True)
+    off = train(tmp_path / "flag", tmp_path / "xdg-flag", variable=str(elsewhere), flag=True)
     assert not (tmp_path / "xdg-flag" / "clipdecay").exists(), "--no-compile-cache still made a cache directory"
     assert not elsewhere.exists(), f"--no-compile-cache still used {ENV_VAR}'s directory"
+    assert differences(cold, off) == []
+
+
+def test_the_variable_0_turns_the_cache_off_in_a_process_of_its_own(tmp_path) -> None:
+    """``CLIPDECAY_JAX_CACHE=0`` in a fresh process's environment: JAX's cache is off and no directory
+    is made (other libraries may keep caches of their own in XDG_CACHE_HOME: matplotlib its font list)."""
+    code = (
+        "import jax; from clipdecay.engines.compile_cache import configure; "
+        "print(configure(), jax.config.jax_enable_compilation_cache)"
+    )
+    env = {**os.environ, ENV_VAR: "0", "XDG_CACHE_HOME": str(tmp_path / "xdg")}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")])
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.split() == ["None", "False"], done.stdout
+    assert not (tmp_path / "xdg" / "clipdecay").exists(), f"{ENV_VAR}=0 still made a cache directory"
