@@ -141,16 +141,19 @@ def test_kill_9_of_a_worker_then_rerun_completes_each_run_exactly_once(tmp_path,
     driver = psutil.Process(grid.pid)
     wait_for(lambda: len(done_dirs(tmp_path)) == 1, what="the first run to finish")
     finished_before = {path: file_bytes(path) for path in done_dirs(tmp_path)}
+
     # kill the worker of a run that is training, the hard way. A tiny run can finish between being
     # seen and being killed, so the grid is frozen first and the kill goes ahead only for a worker
     # whose run is still without result.json; otherwise the next run is the target.
-    victim_run = None
-    while victim_run is None:
-        training = lambda: [  # noqa: E731
+    def training() -> list[Path]:
+        return [
             spec.run_dir(tmp_path)
             for spec in specs
             if (spec.run_dir(tmp_path) / rundir.UPDATES_FILE).exists() and not rundir.is_done(spec.run_dir(tmp_path))
         ]
+
+    victim_run = None
+    while victim_run is None:
         wait_for(lambda: training() or grid.poll() is not None, what="a run to train")
         assert grid.poll() is None, "the grid ended before a worker could be killed"
         frozen = _freeze_tree(driver)
@@ -201,8 +204,10 @@ def test_kill_9_of_the_whole_grid_then_rerun_redoes_only_incomplete_runs(tmp_pat
 @pytest.mark.slow
 def test_one_worker_trains_the_longest_job_first(tmp_path) -> None:
     suite = load_suite("quick")
-    specs = [suite.spec("CartPole-v1", "constant", seed, {**TINY, "total_timesteps": steps})
-             for seed, steps in ((0, 2048), (1, 4096))]
+    specs = [
+        suite.spec("CartPole-v1", "constant", seed, {**TINY, "total_timesteps": steps})
+        for seed, steps in ((0, 2048), (1, 4096))
+    ]
     summary = runner.run_grid(specs, tmp_path, workers=1, quiet=True)
     assert summary.exit_code == 0 and len(summary.done) == 2
     finished = [(spec.run_dir(tmp_path) / "result.json").stat().st_mtime_ns for spec in specs]
@@ -225,15 +230,14 @@ def test_a_one_task_jax_grid_split_over_two_workers_gives_the_runs_of_one_group(
         same_run(directory, spec.run_dir(jax_one_worker))
     assert len({tuple(returns(spec.run_dir(tmp_path))) for spec in specs}) == len(specs)
 
-    # resume: the groups are formed from the pending runs, 4 of them here: 2 + 2
-    for spec in specs[2:]:
-        (spec.run_dir(tmp_path) / rundir.RESULT_FILE).unlink()
-    jobs: list = []
-    summary = runner.run_grid(specs, tmp_path, workers=2, quiet=True, on_start=jobs.extend)
-    assert summary.exit_code == 0 and summary.skipped == [spec.run_dir(tmp_path) for spec in specs[:2]]
+    # resume: the groups are formed from the pending runs, 4 of them here: 2 + 2 (planned only; that
+    # groups of other sizes train the same runs is test_jax_driver's)
+    resumed = tmp_path / "resumed"
+    for spec in specs[:2]:
+        shutil.copytree(spec.run_dir(tmp_path), spec.run_dir(resumed))
+    jobs, skipped = runner.plan(specs, resumed, workers=2)
+    assert skipped == [spec.run_dir(resumed) for spec in specs[:2]]
     assert [job.specs for job in jobs] == [tuple(specs[2:4]), tuple(specs[4:])]
-    for spec in specs:
-        same_run(spec.run_dir(tmp_path), spec.run_dir(jax_one_worker))
 
 
 def monitor_start(run_dir: Path) -> float:
@@ -268,9 +272,7 @@ def test_the_fork_server_holds_torch_but_no_jax_and_no_threads(local_grid) -> No
     Forking a process with other threads copies their locks but not the threads (a child can wedge
     on a lock that no one will release), and JAX's runtime starts thread pools. The server preloads
     torch and SB3 only, and has forked the local grid's workers by now."""
-    (server,) = [
-        child for child in psutil.Process().children() if "forkserver" in " ".join(child.cmdline())
-    ]
+    (server,) = [child for child in psutil.Process().children() if "forkserver" in " ".join(child.cmdline())]
     mapped = [region.path for region in server.memory_maps()]
     assert any("libtorch" in path for path in mapped)  # the preload happened: this is the right process
     assert not any("jaxlib" in path or "xla_extension" in path for path in mapped), "JAX is loaded in the fork server"
