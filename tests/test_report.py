@@ -234,6 +234,8 @@ def test_report_is_reproducible(hand_made, tmp_path: Path) -> None:
     again = build_report(root, tmp_path / "again", formats=["csv"])
     for kind in ("csv", "aggregates_csv", "differences_csv"):
         assert again[kind].read_text() == written[kind].read_text(), kind
+    # the tables alone: no figure is drawn (md and html show them)
+    assert "figures" not in again and not (tmp_path / "again" / "figures").exists()
 
 
 # --- the authors' runs and a reference table1.csv ----------------------------------------------------

@@ -84,7 +84,11 @@ def _parser() -> argparse.ArgumentParser:
     report = commands.add_parser("report", help="Table 1, figures and report.html from a directory of runs")
     report.add_argument("runs", type=Path, help="a directory of run directories (or of rl-zoo3 logs)")
     report.add_argument("--out", type=Path, help="where the report goes (default: RUNS/report)")
-    report.add_argument("--format", default="md,html,csv,tex", help="comma-separated: md, html, csv, tex")
+    report.add_argument(
+        "--format",
+        default="md,html,csv,tex",
+        help="comma-separated: md, html, csv, tex; the figures come with md or html",
+    )
     report.add_argument(
         "--schedule-label",
         action="append",

@@ -48,6 +48,8 @@ from clipdecay.analysis.stats import AGGREGATE_REPS, BOOTSTRAP_REPS, DEFAULT_SEE
 from clipdecay.analysis.table import read_table1_csv
 
 FORMATS: tuple[str, ...] = ("md", "html", "csv", "tex")
+FIGURE_FORMATS = frozenset({"md", "html"})
+"""The formats whose documents show the figures: only with one of them are the figures drawn."""
 
 
 class ReportInputError(ValueError):
@@ -90,7 +92,9 @@ def build_report(
 
     :param runs_dir: a folder of clipdecay run directories and/or SB3 / rl-zoo3 log folders.
     :param out_dir: where the report goes (created if missing).
-    :param formats: among ``md``, ``html``, ``csv``, ``tex``.
+    :param formats: among ``md``, ``html``, ``csv``, ``tex``. The figures (``figures/``, PNG and SVG)
+        are drawn with ``md`` or ``html``, the documents that show them; ``csv`` and ``tex`` alone
+        write tables only.
     :param schedule_labels: schedule per zoo run folder (name or path relative to ``runs_dir``).
     :param authors: a folder of the paper authors' runs (rl-zoo logs, read by ``load_runs``):
         per group, their curves drawn on ours and their percentiles among our seeds.
@@ -103,7 +107,8 @@ def build_report(
     :param reps: resamples of the per-cell bootstrap intervals.
     :param aggregate_reps: resamples of the stratified bootstraps (IQM, probability of improvement).
     :returns: written files by kind: ``md`` (table.md), ``html`` (report.html), ``csv``
-        (table1.csv), ``tex`` (table1.tex), the other CSV files as ``<name>_csv``, ``figures``.
+        (table1.csv), ``tex`` (table1.tex), the other CSV files as ``<name>_csv``, ``figures`` (with
+        ``md`` or ``html``).
     :raises ReportInputError: ``authors`` is not a folder with a readable run, ``reference``
         is not a ``table1.csv``, or ``preregistered`` is not a valid pre-registration whose roots
         are folders; raised before anything is written.
@@ -125,9 +130,10 @@ def build_report(
     contents = analyze(loaded, authors_loaded, reference_table, seed, reps, aggregate_reps, confirmatory)
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    figure_dir = out_dir / "figures"
-    write_figures(contents, figure_dir)
-    written: dict[str, Path] = {"figures": figure_dir}
+    written: dict[str, Path] = {}
+    if FIGURE_FORMATS & set(chosen):  # the tables alone (csv, tex) are written without drawing a figure
+        write_figures(contents, out_dir / "figures")
+        written["figures"] = out_dir / "figures"
     blocks = document(contents)
     if "md" in chosen:
         written["md"] = _write(out_dir / "table.md", markdown_document(blocks, out_dir))
