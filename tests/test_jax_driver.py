@@ -395,7 +395,8 @@ def test_an_error_that_stops_a_group_fails_every_member(tmp_path) -> None:
         assert len(rundir.read_updates(tmp_path / seed)) == 2  # what was logged stays
 
 
-@pytest.mark.parametrize("env_id", ["CartPole-v1", "Acrobot-v1", "Pendulum-v0"])
+# a discrete and a continuous policy: Acrobot-v1's programs are CartPole-v1's networks at other sizes
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "Pendulum-v0"])
 @pytest.mark.slow
 def test_no_compiled_program_runs_a_batched_lapack_kernel(env_id) -> None:
     """The deadlock of docs/jax_engine.md ("The hang"), kept out by construction.
