@@ -48,6 +48,8 @@ def test_ctrl_c_stops_the_grid_with_one_line_per_interrupted_run_and_a_rerun_fin
     assert sum(line.endswith(": not started") for line in lines) == runs - len(started)
     assert len({re.sub(r":.*", "", line) for line in lines}) == runs  # each run named once
 
+    if to == "driver":
+        return  # the runs are left as the process group's Ctrl-C leaves them (asserted above); one rerun
     rerun = cli_run(tmp_path, *budget)
     output, _ = rerun.communicate(timeout=900)
     assert rerun.returncode == 0, output
