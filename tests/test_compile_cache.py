@@ -51,26 +51,15 @@ def test_each_cpu_has_its_own_cache(tmp_path) -> None:
     assert len(cpu_fingerprint(tmp_path / "no-such-file")) == 12  # the machine type alone
 
 
-def train(out: Path, xdg_cache_home: Path, *, variable: str | None = None, flag: bool = False) -> Path:
-    """One CLI run in a process of its own with ``XDG_CACHE_HOME`` (and ``CLIPDECAY_JAX_CACHE`` when
-    given) set; its run directory."""
+def train(out: Path, xdg_cache_home: Path) -> Path:
+    """One CLI run in a process of its own with ``XDG_CACHE_HOME`` set; its run directory."""
     # as a user's shell: no cache setting, and no XLA log level (``import jax`` in this test process sets
     # TF_CPP_MIN_LOG_LEVEL=1 in os.environ, which a child would inherit)
     env = {k: v for k, v in os.environ.items() if k not in (ENV_VAR, "TF_CPP_MIN_LOG_LEVEL")}
     env.update(
         XDG_CACHE_HOME=str(xdg_cache_home), PYTHONPATH=os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")])
     )
-    if variable is not None:
-        env[ENV_VAR] = variable
-    command = [
-        sys.executable,
-        "-m",
-        "clipdecay.cli",
-        *RUN,
-        "--out",
-        str(out),
-        *(["--no-compile-cache"] if flag else []),
-    ]
+    command = [sys.executable, "-m", "clipdecay.cli", *RUN, "--out", str(out)]
     done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, f"clipdecay train failed (exit {done.returncode}):\n{done.stderr[-3000:]}"
     assert "cpu_aot_loader" not in done.stderr, f"XLA's loader logged its false alarm:\n{done.stderr[:3000]}"
@@ -79,7 +68,7 @@ def train(out: Path, xdg_cache_home: Path, *, variable: str | None = None, flag:
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("many-processes")
-def test_the_cache_is_private_filled_turned_off_by_the_flag_and_changes_no_file(tmp_path) -> None:
+def test_the_cache_is_private_filled_and_changes_no_file(tmp_path) -> None:
     home = tmp_path / "xdg"
     cache = home / "clipdecay" / "jax" / cpu_fingerprint()
     cold = train(tmp_path / "cold", home)
@@ -94,13 +83,21 @@ def test_the_cache_is_private_filled_turned_off_by_the_flag_and_changes_no_file(
     assert sorted(p.name for p in cache.iterdir()) == entries, "a second run of the same programs added entries"
     assert differences(cold, warm) == []
 
-    # the flag wins over a variable that names a directory (which cache_directory's test follows), and
-    # a run without the cache has the same files
-    elsewhere = tmp_path / "elsewhere" / "cache"
-    off = train(tmp_path / "flag", tmp_path / "xdg-flag", variable=str(elsewhere), flag=True)
-    assert not (tmp_path / "xdg-flag" / "clipdecay").exists(), "--no-compile-cache still made a cache directory"
-    assert not elsewhere.exists(), f"--no-compile-cache still used {ENV_VAR}'s directory"
-    assert differences(cold, off) == []
+
+@pytest.mark.parametrize(
+    "command",
+    [["train", "--env", "NoSuchTask-v0", "--schedule", "constant"], ["run", "quick", "--envs", "NoSuchTask-v0"]],
+)
+def test_the_flag_sets_the_variable_to_0_over_one_that_names_a_directory(command, monkeypatch, tmp_path) -> None:
+    """``--no-compile-cache`` sets ``CLIPDECAY_JAX_CACHE=0`` for the process (and so for the processes it
+    starts) before anything else, here before an unknown task stops the command; what 0 does in a
+    process of its own is the next test's."""
+    from clipdecay.cli import main
+
+    monkeypatch.setenv(ENV_VAR, str(tmp_path / "elsewhere"))
+    assert main([*command, "--no-compile-cache", "--out", str(tmp_path / "out")]) == 2
+    assert os.environ[ENV_VAR] == "0"
+    assert not any(tmp_path.iterdir())
 
 
 def test_the_variable_0_turns_the_cache_off_in_a_process_of_its_own(tmp_path) -> None:
