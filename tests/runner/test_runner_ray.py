@@ -34,18 +34,41 @@ def test_ray_executor_on_a_local_ray_instance_matches_the_local_executor(tmp_pat
         assert returns(directory) == returns(spec.run_dir(reference_out))
 
 
-@pytest.mark.slow
-def test_a_ray_grid_shows_the_steps_of_runs_while_they_train(tmp_path) -> None:
-    """A Ray task reports its env steps to the driver's StepBoard as it trains, so the grid's progress
-    moves before the run returns: a count between 0 and the budget can only have come from there."""
-    spec = load_suite("quick").spec("CartPole-v1", "constant", 0, {"total_timesteps": 8192, "eval_freq": 0})
-    seen: list[int] = []
-    summary = runner.run_grid([spec], tmp_path, executor="ray", workers=1, quiet=True, on_progress=seen.append)
-    assert summary.exit_code == 0 and seen[-1] == spec.total_timesteps
-    during = seen[:-1]
-    assert during, "no step count reached the driver before the run returned"
-    assert all(0 < steps < spec.total_timesteps and steps % 256 == 0 for steps in during)  # whole updates
-    assert during == sorted(during)
+@pytest.fixture(scope="class")
+def two_cpu_ray():
+    """One local Ray instance of 2 CPUs for the tests of a class: the runner uses an instance that is
+    already up and leaves it running (starting and stopping its own is the first test's)."""
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    yield
+    ray.shutdown()
+
+
+@pytest.mark.usefixtures("two_cpu_ray")
+class TestOnARunningRayInstance:
+    @pytest.mark.slow
+    def test_a_ray_grid_shows_the_steps_of_runs_while_they_train(self, tmp_path) -> None:
+        """A Ray task reports its env steps to the driver's StepBoard as it trains, so the grid's progress
+        moves before the run returns: a count between 0 and the budget can only have come from there."""
+        spec = load_suite("quick").spec("CartPole-v1", "constant", 0, {"total_timesteps": 8192, "eval_freq": 0})
+        seen: list[int] = []
+        summary = runner.run_grid([spec], tmp_path, executor="ray", workers=1, quiet=True, on_progress=seen.append)
+        assert summary.exit_code == 0 and seen[-1] == spec.total_timesteps
+        during = seen[:-1]
+        assert during, "no step count reached the driver before the run returned"
+        assert all(0 < steps < spec.total_timesteps and steps % 256 == 0 for steps in during)  # whole updates
+        assert during == sorted(during)
+
+    @pytest.mark.slow
+    def test_a_jax_grid_on_ray_is_split_over_its_cpus(self, tmp_path, jax_one_worker) -> None:
+        specs, jobs, seen = jax_grid(), [], []
+        summary = runner.run_grid(
+            specs, tmp_path, executor="ray", workers=2, quiet=True, on_start=jobs.extend, on_progress=seen.append
+        )
+        assert summary.exit_code == 0 and len(summary.done) == len(specs)
+        assert [job.specs for job in jobs] == [tuple(specs[:3]), tuple(specs[3:])]  # 2 CPUs, 1 each
+        assert seen[-1] == sum(spec.total_timesteps for spec in specs)
+        for spec in specs:
+            same_run(spec.run_dir(tmp_path), spec.run_dir(jax_one_worker))
 
 
 @pytest.mark.slow
@@ -80,19 +103,6 @@ def test_ray_two_node_cluster_survives_losing_a_worker_node(tmp_path, local_grid
     assert summary.exit_code == 0 and len(summary.done) == len(specs)
     for spec in specs:  # the run that lost its node was retried on the head and is the same run
         assert returns(spec.run_dir(tmp_path)) == returns(spec.run_dir(reference_out))
-
-
-@pytest.mark.slow
-def test_a_jax_grid_on_ray_is_split_over_its_cpus(tmp_path, jax_one_worker) -> None:
-    specs, jobs, seen = jax_grid(), [], []
-    summary = runner.run_grid(
-        specs, tmp_path, executor="ray", workers=2, quiet=True, on_start=jobs.extend, on_progress=seen.append
-    )
-    assert summary.exit_code == 0 and len(summary.done) == len(specs)
-    assert [job.specs for job in jobs] == [tuple(specs[:3]), tuple(specs[3:])]  # 2 CPUs, 1 each
-    assert seen[-1] == sum(spec.total_timesteps for spec in specs)
-    for spec in specs:
-        same_run(spec.run_dir(tmp_path), spec.run_dir(jax_one_worker))
 
 
 @contextlib.contextmanager
