@@ -132,8 +132,8 @@ def build_report(
     out_dir.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
     if FIGURE_FORMATS & set(chosen):  # the tables alone (csv, tex) are written without drawing a figure
-        write_figures(contents, out_dir / "figures")
         written["figures"] = out_dir / "figures"
+        write_figures(contents, written["figures"])
     blocks = document(contents)
     if "md" in chosen:
         written["md"] = _write(out_dir / "table.md", markdown_document(blocks, out_dir))
