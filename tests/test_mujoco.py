@@ -49,9 +49,17 @@ def test_the_zoo_suite_is_rl_zoo3_s_tuned_ppo() -> None:
             get_check_spec(engine)(spec)
 
 
-@pytest.mark.parametrize("engine", ["sb3", pytest.param("jax", marks=pytest.mark.slow)])  # jax: ~15 s of compiling
-@pytest.mark.parametrize("env_id", TASKS)
-@pytest.mark.parametrize("suite", ["mujoco", "mujoco-zoo"])
+# sb3: every suite and task. jax (the host path: seconds of compiling each): every task on the mujoco
+# suite (tanh, orthogonal init), and the zoo's Hopper-v5 (relu, default init, timeouts bootstrapped);
+# the zoo's other two mix those settings. The suite tests above check every jax spec of both suites.
+SMOKES = [
+    *((suite, env_id, "sb3") for suite in ("mujoco", "mujoco-zoo") for env_id in TASKS),
+    *(pytest.param("mujoco", env_id, "jax", marks=pytest.mark.slow) for env_id in TASKS),
+    pytest.param("mujoco-zoo", "Hopper-v5", "jax", marks=pytest.mark.slow),
+]
+
+
+@pytest.mark.parametrize(("suite", "env_id", "engine"), SMOKES)
 def test_smoke(tmp_path, suite, env_id, engine) -> None:
     sb3_value_loss = {"value_clip_loss": "clipped"} if (suite, engine) == ("mujoco", "sb3") else {}
     spec = load_suite(suite).spec(env_id, "exponential", 0, {**TINY, **sb3_value_loss}, engine=engine)
